@@ -1,0 +1,100 @@
+"""Env steps per second of the assembly env against raw ``mjx.step`` of the same model.
+
+    python benchmarks/env_throughput.py --envs 256 1024 4096 16384 --task square --steps 20
+
+Both loops run ``--steps`` env steps inside one jitted ``lax.scan`` (no host round trips); the raw
+loop does the same number of ``mjx.step`` substeps with a constant servo target, so the difference is
+the env's own work (action scaling, servo ramp, FK, rewards, collision test, auto-reset).
+Timing: compile once, warm up once, then the median of ``--repeats`` timed calls.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import statistics
+import time
+
+import jax
+import jax.numpy as jnp
+from mujoco import mjx
+
+from mjx_assembly import make_env
+
+
+def _time(fn, *args, repeats: int):
+    start = time.perf_counter()
+    out = fn(*args)
+    jax.block_until_ready(out)
+    compile_s = time.perf_counter() - start
+    jax.block_until_ready(fn(*args))
+    times = []
+    for _ in range(repeats):
+        start = time.perf_counter()
+        jax.block_until_ready(fn(*args))
+        times.append(time.perf_counter() - start)
+    return compile_s, statistics.median(times)
+
+
+def bench(task: str, num_envs: int, steps: int, repeats: int) -> dict:
+    env = make_env(task)
+    substeps = env.config.substeps
+    keys = jax.random.split(jax.random.PRNGKey(0), num_envs)
+    state = jax.jit(jax.vmap(env.reset))(keys)
+
+    @jax.jit
+    def env_loop(state, key):
+        def body(s, k):
+            action = jax.random.uniform(k, (num_envs, 6), minval=-1.0, maxval=1.0)
+            return jax.vmap(env.step)(s, action), None
+        state, _ = jax.lax.scan(body, state, jax.random.split(key, steps))
+        return state
+
+    @jax.jit
+    def raw_loop(data):
+        def body(d, _):
+            return jax.vmap(mjx.step, in_axes=(None, 0))(env.mjx_model, d), None
+        data, _ = jax.lax.scan(body, data, None, length=steps * substeps)
+        return data
+
+    env_compile, env_time = _time(env_loop, state, jax.random.PRNGKey(1), repeats=repeats)
+    raw_compile, raw_time = _time(raw_loop, state.data, repeats=repeats)
+    env_sps = num_envs * steps / env_time
+    raw_sps = num_envs * steps / raw_time
+    return {
+        "task": task, "num_envs": num_envs, "substeps": substeps,
+        "env_steps_per_s": env_sps, "env_physics_steps_per_s": env_sps * substeps,
+        "raw_env_steps_per_s": raw_sps, "raw_physics_steps_per_s": raw_sps * substeps,
+        "env_overhead_pct": 100.0 * (env_time / raw_time - 1.0),
+        "env_compile_s": env_compile, "raw_compile_s": raw_compile,
+    }
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--envs", type=int, nargs="+", default=[256, 1024, 4096, 16384])
+    parser.add_argument("--task", nargs="+", default=["square"], choices=["square", "round"])
+    parser.add_argument("--steps", type=int, default=20, help="env steps per timed call")
+    parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--json", default=None, help="write the rows here as JSON")
+    args = parser.parse_args()
+    print(f"device: {jax.devices()[0].device_kind}  jax {jax.__version__}")
+    rows = []
+    for task in args.task:
+        for n in args.envs:
+            row = bench(task, n, args.steps, args.repeats)
+            rows.append(row)
+            print(json.dumps(row), flush=True)
+    print("\n| task | envs | env steps/s | physics steps/s (env) | raw mjx physics steps/s | env overhead | compile env / raw (s) |")
+    print("|---|---|---|---|---|---|---|")
+    for r in rows:
+        print(f"| {r['task']} | {r['num_envs']} | {r['env_steps_per_s']:,.0f} | {r['env_physics_steps_per_s']:,.0f} | "
+              f"{r['raw_physics_steps_per_s']:,.0f} | {r['env_overhead_pct']:+.1f}% | "
+              f"{r['env_compile_s']:.1f} / {r['raw_compile_s']:.1f} |")
+    if args.json:
+        with open(args.json, "w") as f:
+            json.dump(rows, f, indent=1)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,239 @@
+"""Environment configuration: every paper constant and every choice the paper leaves open.
+
+Section and equation numbers refer to the paper (``shared/paper.txt``): "Multi-agent deep
+reinforcement learning-based robotic arm assembly research", PLOS ONE 2025.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from typing import Literal
+
+TASKS = ("square", "round")
+BACKENDS = ("mjx", "kinematic")
+
+
+class ConfigError(ValueError):
+    """A configuration value is out of range; the message names the field."""
+
+
+@dataclasses.dataclass(frozen=True)
+class EnvConfig:
+    """Shaft-hole assembly task. Defaults are the paper preset unless a docstring says otherwise."""
+
+    task: Literal["square", "round"] = "square"
+    """Which hole: 'square' (25 mm shaft) or 'round' (40 mm shaft), Sec 4.2.2."""
+
+    backend: Literal["mjx", "kinematic"] = "mjx"
+    """'mjx': full contact physics. 'kinematic': joints follow their targets exactly, no contact and
+    no force sensing (a fast toy of the same task, for CPU learning tests and reward experiments)."""
+
+    # --- geometry (Sec 4.2.2) ---
+    shaft_width: float | None = None
+    """Square edge or round diameter of the shaft in m; None: 0.025 (square) / 0.040 (round)."""
+
+    clearance: float = 0.0008
+    """Diametral assembly clearance in m (hole width minus shaft width), 0.8 mm in the paper."""
+
+    hole_depth: float = 0.100
+    """Depth of the hole in m (100 mm)."""
+
+    # --- timing (Table 3) ---
+    control_dt: float = 0.1
+    """ΔT, seconds of simulated time per env step (Table 3)."""
+
+    physics_dt: float = 0.005
+    """Physics timestep. 5 ms keeps the 0.4 mm per-side gap stable under stiff servos and
+    ``solref`` 0.01 (MuJoCo needs timeconst >= 2 dt); 2 ms behaved the same in the insertion tests."""
+
+    solver_iterations: int = 8
+    """Newton iterations of the constraint solver (MJX runs all envs to the slowest)."""
+
+    solver_ls_iterations: int = 8
+    """Line-search iterations of the constraint solver."""
+
+    # --- actions (Sec 3.5.2, Eq 19-20) ---
+    max_joint_step: float = math.radians(3.0)
+    """Largest joint increment per step in rad: an action of ±1 moves a servo target by this."""
+
+    # --- observations (Eq 17-18) ---
+    obs_joint_angles: bool = False
+    """Append the six joint angles to the state (not in the paper; helps learning)."""
+
+    obs_relative_pose: bool = False
+    """Append the tip pose expressed in the hole frame (position, and the hole z axis in the tip
+    frame) to the state (not in the paper)."""
+
+    # --- rewards (Eq 21-30) ---
+    success_reward: float = 100.0
+    """r_vc of Eq 21."""
+
+    collision_penalty: float = -100.0
+    """r_f of Eq 22; also charged for leaving the workspace and for a physics blow-up, so that
+    ending an episode early is never a way out of the per-step angle penalty."""
+
+    sigma: float = 2.0
+    """Virtual-space ratio σ (Table 3): the shaping radius is VS = σ·φ, φ the hole width."""
+
+    lambda_z: float = 0.5
+    """λ of Eq 25, weight of the vertical approach term; the paper only says λ ∈ (0, 1)."""
+
+    position_tolerance: float = 0.001
+    """l of Eq 21 in m: lateral offset of the tip from the hole axis allowed for success. Inside
+    the hole the walls already bound it by clearance/2·√2 ≈ 0.57 mm (square)."""
+
+    angle_tolerance: float = math.radians(1.0)
+    """β of Eq 21 in rad: orientation error allowed for success (the clearance allows ≈0.46°)."""
+
+    success_depth: float = 0.095
+    """h of Eq 21/26 in m: insertion depth that counts as assembled. 5 mm short of the 100 mm bottom
+    so that success never requires pressing on the bottom."""
+
+    symmetric_orientation: bool = False
+    """Measure orientation error modulo the hole's symmetry (square: four 90° yaws; round: the axis
+    alone) in R_2 and in the success test. Off in the paper preset, where Eq 29 compares full
+    quaternions."""
+
+    insertion_reward: Literal["paper", "increasing"] = "paper"
+    """'paper': r_in = exp(1 − h_s/h) as printed in Eq 26, which *falls* from e to 1 as the shaft goes
+    deeper. 'increasing': r_in = exp(h_s/h), rising from 1 to e, the stated range and intent."""
+
+    shaping_potential: float = 0.0
+    """Weight of potential-based shaping γΦ(s') − Φ(s) with Φ = −distance(tip, entrance)/VS (Ng et
+    al. 1999; keeps the optimal policy). 0 in the paper preset."""
+
+    gamma: float = 0.99
+    """Discount used by the potential-based shaping term (must match the learner's γ)."""
+
+    # --- collision test (Sec 5.1.2) ---
+    force_rate_limit: float = 50.0
+    """F_max: largest per-axis rate of change of the sensed force, N/s."""
+
+    torque_rate_limit: float = 0.5
+    """M_max: largest per-axis rate of change of the sensed moment, N·m/s."""
+
+    ft_load_compensation: bool = True
+    """Test the sensor reading with the tool's own load removed (its weight and inertia: what an
+    F/T sensor's payload compensation does), which leaves the contact wrench. The paper's threshold
+    assumes motion-induced changes are negligible (Sec 5.1.2); on this model the raw reading changes
+    by up to 0.66 N·m/s at full joint speed, above M_max, so False makes free motion "collide"."""
+
+    # --- episodes ---
+    max_episode_steps: int = 1000
+    """Step limit (truncation, bootstrapped). 1000 steps = 100 s, above the paper's slowest trial."""
+
+    workspace_radius: float = 0.6
+    """The tip leaving this sphere around the hole entrance ends the episode (charged like a
+    collision). The start pose is 0.354 m from the default hole."""
+
+    # --- hole pose per episode (Sec 5.3) ---
+    hole_pos: tuple[float, float, float] = (0.0, 1.2, 0.85)
+    """Nominal P_G of Eq 32, m."""
+
+    hole_pos_range: tuple[float, float] = (0.0, 0.0)
+    """Half-ranges (x, y) in m of a uniform shift of the hole in the working plane (experiments 2, 4)."""
+
+    hole_tilt: float = 0.0
+    """Tilt of the hole about the world x axis in rad (experiments 3, 4 use 45°)."""
+
+    hole_tilt_range: float = 0.0
+    """Half-range in rad of a uniform extra tilt about x, for training on a spread of tilts."""
+
+    hole_yaw_range: float = 0.0
+    """Half-range in rad of a uniform yaw of the hole about its own axis."""
+
+    # --- start pose ---
+    start_qpos: tuple[float, ...] = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+    """Joint angles at reset, rad; the paper starts at θ = 0 (Sec 5.1.1)."""
+
+    start_noise: float = 0.0
+    """Half-range in rad of uniform per-joint noise added to the start pose."""
+
+    def __post_init__(self) -> None:
+        if self.task not in TASKS:
+            raise ConfigError(f"task must be one of {TASKS}, got {self.task!r}")
+        if self.backend not in BACKENDS:
+            raise ConfigError(f"backend must be one of {BACKENDS}, got {self.backend!r}")
+        _positive(self, "clearance", "hole_depth", "control_dt", "physics_dt", "max_joint_step",
+                  "sigma", "position_tolerance", "angle_tolerance", "success_depth",
+                  "force_rate_limit", "torque_rate_limit", "workspace_radius")
+        if self.shaft_width is not None and self.shaft_width <= 0:
+            raise ConfigError(f"shaft_width must be > 0, got {self.shaft_width}")
+        if self.physics_dt > self.control_dt:
+            raise ConfigError("physics_dt must not exceed control_dt")
+        ratio = self.control_dt / self.physics_dt
+        if abs(ratio - round(ratio)) > 1e-6:
+            raise ConfigError(
+                f"control_dt ({self.control_dt}) must be a whole multiple of physics_dt ({self.physics_dt})")
+        if not 0.0 < self.lambda_z < 1.0:
+            raise ConfigError(f"lambda_z must lie in (0, 1) (Eq 25), got {self.lambda_z}")
+        if self.success_depth > self.hole_depth:
+            raise ConfigError("success_depth must not exceed hole_depth")
+        if self.max_joint_step > math.radians(10):
+            raise ConfigError("max_joint_step above 10° per step is outside the task's safety model")
+        if self.max_episode_steps < 1:
+            raise ConfigError("max_episode_steps must be >= 1")
+        if self.insertion_reward not in ("paper", "increasing"):
+            raise ConfigError("insertion_reward must be 'paper' or 'increasing'")
+        if not 0.0 <= self.gamma <= 1.0:
+            raise ConfigError("gamma must lie in [0, 1]")
+        if len(self.start_qpos) != 6:
+            raise ConfigError("start_qpos needs six joint angles")
+        if len(self.hole_pos) != 3 or len(self.hole_pos_range) != 2:
+            raise ConfigError("hole_pos needs (x, y, z) and hole_pos_range needs (dx, dy)")
+        for name in ("hole_pos_range", "start_noise", "hole_tilt_range", "hole_yaw_range",
+                     "shaping_potential"):
+            value = getattr(self, name)
+            values = value if isinstance(value, tuple) else (value,)
+            if any(v < 0 for v in values):
+                raise ConfigError(f"{name} must be >= 0, got {value}")
+        if abs(self.hole_tilt) > math.radians(60):
+            raise ConfigError("hole_tilt beyond 60° leaves the arm's reachable approach directions")
+
+    @property
+    def substeps(self) -> int:
+        return int(round(self.control_dt / self.physics_dt))
+
+    @property
+    def shaft_size(self) -> float:
+        if self.shaft_width is not None:
+            return self.shaft_width
+        return 0.025 if self.task == "square" else 0.040
+
+    @property
+    def hole_width(self) -> float:
+        """φ: the hole's edge (square) or diameter (round)."""
+        return self.shaft_size + self.clearance
+
+    @property
+    def virtual_space_radius(self) -> float:
+        """VS_φ = σ·φ (Sec 3.5.2)."""
+        return self.sigma * self.hole_width
+
+    def replace(self, **changes) -> "EnvConfig":
+        return dataclasses.replace(self, **changes)
+
+
+def _positive(config: EnvConfig, *names: str) -> None:
+    for name in names:
+        value = getattr(config, name)
+        if not value > 0:
+            raise ConfigError(f"{name} must be > 0, got {value}")
+
+
+def experiment_config(experiment: int, base: EnvConfig | None = None) -> EnvConfig:
+    """The four generalization experiments of Sec 5.3 as hole-pose settings.
+
+    1: fixed pose; 2: position varied in the working plane (±0.1 m in x and y, our choice: the paper
+    gives no range); 3: fixed position, hole tilted 45° about x (towards the robot); 4: both.
+    """
+    base = base or EnvConfig()
+    if experiment not in (1, 2, 3, 4):
+        raise ConfigError(f"experiment must be 1, 2, 3 or 4, got {experiment}")
+    vary = experiment in (2, 4)
+    tilt = experiment in (3, 4)
+    return base.replace(
+        hole_pos_range=(0.1, 0.1) if vary else (0.0, 0.0),
+        hole_tilt=math.radians(45.0) if tilt else 0.0,
+    )

@@ -1,0 +1,332 @@
+"""The shaft-hole assembly environment: pure ``reset(key) -> State`` and ``step(State, action) -> State``.
+
+One env step is ΔT = ``control_dt`` of physics (Table 3). The action's six numbers in [-1, 1] are
+joint increments of at most ``max_joint_step`` added to the servo targets (Sec 3.5.2); agent 1 owns
+joints 1-3 and agent 2 joints 4-6 (Eq 19-20). Within a step the servo target moves linearly from the old to
+the new target, so the arm moves smoothly (the paper's controller limits the angle per step for the
+same reason, Sec 5.1.2).
+
+Finished envs reset themselves inside ``step`` (auto-reset), so a vmapped batch keeps running; the
+transition's true next state is kept in ``info["next_obs"]``.
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+import mujoco
+import numpy as np
+from flax import struct
+from mujoco import mjx
+
+from mjx_assembly import kinematics, rewards, scene
+from mjx_assembly.config import EnvConfig
+
+# The servo target moves linearly across the whole step, so a constant action is a constant joint
+# velocity: ramping faster and holding stopped the arm every step, and those accelerations alone
+# changed the raw F/T moment by up to 5 N·m/s.
+_RAMP_FRACTION = 1.0
+
+AGENT_ACTION_INDICES = ((0, 1, 2), (3, 4, 5))
+
+
+@struct.dataclass
+class KinematicData:
+    """Stand-in for ``mjx.Data`` in the kinematic backend: joints sit exactly at their targets."""
+
+    qpos: jax.Array
+    qvel: jax.Array
+    mocap_pos: jax.Array
+    mocap_quat: jax.Array
+    sensordata: jax.Array
+    time: jax.Array
+
+
+@struct.dataclass
+class State:
+    data: Any  # mjx.Data, or KinematicData for the kinematic backend
+    obs: jax.Array
+    reward: jax.Array
+    done: jax.Array
+    metrics: dict[str, jax.Array]
+    info: dict[str, Any]
+
+
+class AssemblyEnv:
+    """BA006N shaft-hole assembly; see :class:`mjx_assembly.config.EnvConfig` for every setting."""
+
+    def __init__(self, config: EnvConfig):
+        self.config = config
+        self.mj_model = scene.build_model(config)
+        m = self.mj_model
+        # Names are resolved once here; step only indexes arrays.
+        self._qpos_adr = np.array([m.jnt_qposadr[m.joint(n).id] for n in scene.JOINT_NAMES])
+        self._qvel_adr = np.array([m.jnt_dofadr[m.joint(n).id] for n in scene.JOINT_NAMES])
+        self._actuator_ids = np.array([m.actuator(n).id for n in scene.ACTUATOR_NAMES])
+        self._mocap_id = int(m.body_mocapid[m.body("hole").id])
+        self._shaft_body = m.body("shaft").id
+        self._shaft_root = int(m.body_rootid[self._shaft_body])
+        self._ft_site = m.site("ft_sensor").id
+        force_id, torque_id = m.sensor("ft_force").id, m.sensor("ft_torque").id
+        self._ft_adr = np.concatenate([
+            m.sensor_adr[force_id] + np.arange(3), m.sensor_adr[torque_id] + np.arange(3)])
+        self.joint_range = np.array([m.jnt_range[m.joint(n).id] for n in scene.JOINT_NAMES],
+                                    dtype=np.float32)
+        self._start_qpos = np.asarray(config.start_qpos, dtype=np.float32)
+
+        self.action_size = 6
+        self.agent_action_indices = AGENT_ACTION_INDICES
+        self._build_observation_layout()
+
+        if config.backend == "mjx":
+            self.mjx_model = mjx.put_model(m, impl="jax")
+            data = mjx.make_data(self.mjx_model)
+            data = data.replace(qpos=data.qpos.at[self._qpos_adr].set(self._start_qpos),
+                                ctrl=data.ctrl.at[self._actuator_ids].set(self._start_qpos))
+            # The F/T reading at the start pose (gravity load only) is the first "previous" reading.
+            self._init_data = jax.jit(mjx.forward)(self.mjx_model, data)
+        else:
+            self.mjx_model = None
+            self._init_data = KinematicData(
+                qpos=jnp.asarray(self._start_qpos), qvel=jnp.zeros(6), mocap_pos=jnp.zeros((1, 3)),
+                mocap_quat=jnp.array([[1.0, 0, 0, 0]]), sensordata=jnp.zeros(6), time=jnp.zeros(()))
+
+    # ------------------------------------------------------------------ layout
+    def _build_observation_layout(self) -> None:
+        """S = (P_G, P_M, h, q_G, q_M) (Eq 17-18) plus the optional extras; o_i index into S."""
+        fields = [("P_G", 3, 0), ("P_M", 3, 0), ("h", 1, 0), ("q_G", 4, 1), ("q_M", 4, 1)]
+        if self.config.obs_joint_angles:
+            fields.append(("joint_angles", 6, -1))  # shared by both agents
+        if self.config.obs_relative_pose:
+            fields += [("tip_in_hole", 3, 0), ("hole_axis_in_tip", 3, 1)]
+        layout, agents, start = {}, ([], []), 0
+        for name, size, owner in fields:
+            idx = np.arange(start, start + size)
+            layout[name] = idx
+            for agent in (0, 1) if owner == -1 else (owner,):
+                agents[agent].extend(idx.tolist())
+            start += size
+        self.obs_layout = layout
+        self.obs_size = start
+        self.agent_obs_indices = tuple(np.array(a, dtype=np.int32) for a in agents)
+
+    def _observe(self, qpos: jax.Array, hole_pos: jax.Array, hole_rot: jax.Array,
+                 tip_pos: jax.Array, tip_rot: jax.Array, geo: rewards.Geometry) -> jax.Array:
+        parts = [hole_pos, tip_pos, geo.depth[None], geo.quat_hole, geo.quat_tip]
+        if self.config.obs_joint_angles:
+            parts.append(qpos)
+        if self.config.obs_relative_pose:
+            parts += [geo.tip_in_hole, tip_rot.T @ hole_rot[:, 2]]
+        return jnp.concatenate(parts).astype(jnp.float32)
+
+    # ------------------------------------------------------------------ reset
+    def sample_hole(self, key: jax.Array) -> tuple[jax.Array, jax.Array]:
+        """A hole pose (P_G, q_G) drawn from the configured ranges (Sec 5.3)."""
+        c = self.config
+        k_pos, k_tilt, k_yaw = jax.random.split(key, 3)
+        shift = jax.random.uniform(k_pos, (2,), minval=-1.0, maxval=1.0) * jnp.asarray(c.hole_pos_range)
+        pos = jnp.asarray(c.hole_pos, jnp.float32) + jnp.concatenate([shift, jnp.zeros(1)])
+        tilt = c.hole_tilt + c.hole_tilt_range * jax.random.uniform(k_tilt, (), minval=-1.0, maxval=1.0)
+        yaw = c.hole_yaw_range * jax.random.uniform(k_yaw, (), minval=-1.0, maxval=1.0)
+        quat = kinematics.quaternion_multiply(
+            kinematics.axis_angle_quaternion([1.0, 0.0, 0.0], tilt),
+            kinematics.axis_angle_quaternion([0.0, 0.0, 1.0], yaw))
+        return pos, quat
+
+    def reset(self, key: jax.Array) -> State:
+        key, k_hole = jax.random.split(key)
+        return self.reset_with_hole(key, *self.sample_hole(k_hole))
+
+    def reset_with_hole(self, key: jax.Array, hole_pos: jax.Array, hole_quat: jax.Array) -> State:
+        """Reset with a given hole pose, so one compiled env can run any experiment's poses."""
+        key, k_start = jax.random.split(key)
+        hole_pos = jnp.asarray(hole_pos, jnp.float32)
+        hole_quat = jnp.asarray(hole_quat, jnp.float32)
+        qpos = jnp.asarray(self._start_qpos)
+        if self.config.start_noise > 0:
+            noise = jax.random.uniform(k_start, (6,), minval=-1.0, maxval=1.0) * self.config.start_noise
+            qpos = jnp.clip(qpos + noise, self.joint_range[:, 0], self.joint_range[:, 1])
+        data = self._reset_data(qpos, hole_pos, hole_quat)
+        hole_rot = kinematics.quaternion_to_rotation(hole_quat)
+        tip_pos, tip_rot = kinematics.tip_pose(qpos)
+        geo = rewards.geometry(tip_pos, tip_rot, hole_pos, hole_rot, self.config)
+        obs = self._observe(qpos, hole_pos, hole_rot, tip_pos, tip_rot, geo)
+        zero = jnp.zeros((), jnp.float32)
+        info = {
+            "rng": key,
+            "step": jnp.zeros((), jnp.int32),
+            "target": qpos,
+            "prev_ft": self.sensed_wrench(data),
+            "hole_pos": hole_pos,
+            "hole_rot": hole_rot,
+            "prev_potential": rewards.potential(geo, self.config).astype(jnp.float32),
+            "episode_return": zero,
+            "next_obs": obs,
+            "terminated": zero,
+            "truncated": zero,
+            "local_rewards": jnp.zeros(2, jnp.float32),
+        }
+        return State(data=data, obs=obs, reward=zero, done=zero, metrics=self._zero_metrics(),
+                     info=info)
+
+    def _reset_data(self, qpos: jax.Array, hole_pos: jax.Array, hole_quat: jax.Array):
+        data = self._init_data
+        data = data.replace(
+            qpos=data.qpos.at[self._qpos_adr].set(qpos) if self.config.backend == "mjx" else qpos,
+            mocap_pos=data.mocap_pos.at[self._mocap_id].set(hole_pos),
+            mocap_quat=data.mocap_quat.at[self._mocap_id].set(hole_quat),
+        )
+        if self.config.backend == "mjx":
+            data = data.replace(ctrl=data.ctrl.at[self._actuator_ids].set(qpos))
+            if self.config.start_noise > 0:
+                # Only a randomized start pose changes the resting F/T reading.
+                data = mjx.forward(self.mjx_model, data)
+        return data
+
+    def sensed_wrench(self, data) -> jax.Array:
+        """(F, M) at the sensor site in its frame, as the collision test sees it (Sec 5.1.2)."""
+        if self.config.backend == "kinematic":
+            return jnp.zeros(6, jnp.float32)
+        if not self.config.ft_load_compensation:
+            return data.sensordata[self._ft_adr]
+        # Raw reading minus the tool's weight and inertia = the wrench the contacts put on the tool.
+        # cfrc_ext holds exactly that, as a (torque, force) pair about the subtree COM of the root.
+        impl = getattr(data, "_impl", data)
+        torque, force = -impl.cfrc_ext[self._shaft_body, :3], -impl.cfrc_ext[self._shaft_body, 3:]
+        rot = data.site_xmat[self._ft_site]
+        offset = data.site_xpos[self._ft_site] - data.subtree_com[self._shaft_root]
+        return jnp.concatenate([rot.T @ force, rot.T @ (torque - jnp.cross(offset, force))])
+
+    def _zero_metrics(self) -> dict[str, jax.Array]:
+        names = [f"reward/{t}" for t in rewards.REWARD_TERMS]
+        names += [f"reward_part/{p}" for p in rewards.REWARD_PARTS]
+        names += ["episode_return", "episode_length", "success", "collision", "out_of_workspace",
+                  "nan", "nan_action", "lateral_error", "orientation_error", "depth",
+                  "force_rate", "torque_rate"]
+        return {n: jnp.zeros((), jnp.float32) for n in names}
+
+    # ------------------------------------------------------------------ step
+    def _physics(self, data, target_prev: jax.Array, target: jax.Array):
+        if self.config.backend == "kinematic":
+            return data.replace(qpos=target, qvel=(target - target_prev) / self.config.control_dt,
+                                time=data.time + self.config.control_dt)
+        n = self.config.substeps
+        ramp_steps = max(1, int(math.ceil(n * _RAMP_FRACTION)))
+        fractions = jnp.minimum(jnp.arange(1, n + 1, dtype=jnp.float32) / ramp_steps, 1.0)
+
+        def substep(d, fraction):
+            ctrl = target_prev + fraction * (target - target_prev)
+            d = d.replace(ctrl=d.ctrl.at[self._actuator_ids].set(ctrl))
+            return mjx.step(self.mjx_model, d), None
+
+        data, _ = jax.lax.scan(substep, data, fractions)
+        return data
+
+    def step(self, state: State, action: jax.Array) -> State:
+        c = self.config
+        action = jnp.asarray(action, jnp.float32)
+        bad_action = jnp.any(~jnp.isfinite(action))
+        # Documented clip: non-finite entries become 0 (no motion), the rest is clipped to [-1, 1].
+        action = jnp.clip(jnp.where(jnp.isfinite(action), action, 0.0), -1.0, 1.0)
+        target_prev = state.info["target"]
+        target = jnp.clip(target_prev + action * c.max_joint_step,
+                          self.joint_range[:, 0], self.joint_range[:, 1])
+        joint_step = target - target_prev
+
+        data = self._physics(state.data, target_prev, target)
+        qpos = data.qpos[self._qpos_adr] if c.backend == "mjx" else data.qpos
+        qvel = data.qvel[self._qvel_adr] if c.backend == "mjx" else data.qvel
+        ft = self.sensed_wrench(data)
+        blew_up = ~(jnp.all(jnp.isfinite(qpos)) & jnp.all(jnp.isfinite(qvel)) & jnp.all(jnp.isfinite(ft)))
+        qpos_safe = jnp.where(jnp.isfinite(qpos), qpos, 0.0)
+        ft_safe = jnp.where(jnp.isfinite(ft), ft, 0.0)
+
+        hole_pos, hole_rot = state.info["hole_pos"], state.info["hole_rot"]
+        tip_pos, tip_rot = kinematics.tip_pose(qpos_safe)
+        geo = rewards.geometry(tip_pos, tip_rot, hole_pos, hole_rot, c)
+
+        if c.backend == "mjx":
+            collision = rewards.collision_detected(ft_safe, state.info["prev_ft"], c) & ~blew_up
+        else:
+            collision = jnp.zeros((), bool)
+        success = rewards.is_success(geo, c) & ~collision & ~blew_up
+        left = (rewards.left_workspace(geo, c) | blew_up) & ~success
+        terms, parts = rewards.reward_terms(geo, joint_step, success, collision, left,
+                                            state.info["prev_potential"], c)
+        # A blown-up env gets only the workspace penalty; its NaN geometry must not reach the batch.
+        terms = {k: jnp.where(blew_up, jnp.where(k == "R_workspace", c.collision_penalty, 0.0), v)
+                 for k, v in terms.items()}
+        reward = sum(terms.values())
+        local_rewards = jnp.stack([terms["R_1"], terms["R_2"]])
+
+        steps = state.info["step"] + 1
+        terminated = success | collision | left
+        truncated = (steps >= c.max_episode_steps) & ~terminated
+        done = terminated | truncated
+        next_obs = self._observe(qpos_safe, hole_pos, hole_rot, tip_pos, tip_rot, geo)
+        episode_return = state.info["episode_return"] + reward
+
+        rate = jnp.abs(ft_safe - state.info["prev_ft"]) / c.control_dt
+        f32 = lambda x: jnp.asarray(x, jnp.float32)
+        metrics = {f"reward/{k}": v for k, v in terms.items()}
+        metrics.update({f"reward_part/{k}": v for k, v in parts.items()})
+        metrics.update({
+            "episode_return": episode_return,
+            "episode_length": f32(steps),
+            "success": f32(success),
+            "collision": f32(collision),
+            "out_of_workspace": f32(left & ~blew_up),
+            "nan": f32(blew_up),
+            "nan_action": f32(bad_action),
+            "lateral_error": f32(geo.lateral),
+            "orientation_error": f32(geo.orientation_error),
+            "depth": f32(geo.depth),
+            "force_rate": f32(jnp.max(rate[:3])),
+            "torque_rate": f32(jnp.max(rate[3:])),
+        })
+        metrics = {k: jnp.where(jnp.isfinite(v), v, 0.0).astype(jnp.float32) for k, v in metrics.items()}
+
+        info = dict(state.info)
+        info.update({
+            "step": steps,
+            "target": jnp.where(blew_up, target_prev, target),
+            "prev_ft": ft_safe,
+            "prev_potential": rewards.potential(geo, c).astype(jnp.float32),
+            "episode_return": episode_return,
+            "next_obs": next_obs,
+            "terminated": f32(terminated),
+            "truncated": f32(truncated),
+            "local_rewards": local_rewards.astype(jnp.float32),
+        })
+        stepped = State(data=data, obs=next_obs, reward=f32(reward), done=f32(done),
+                        metrics=metrics, info=info)
+        return self._auto_reset(stepped, done)
+
+    def _auto_reset(self, state: State, done: jax.Array) -> State:
+        rng, key = jax.random.split(state.info["rng"])
+        fresh = self.reset(key)
+        pick = lambda new, old: jnp.where(done, new, old)
+        data = jax.tree.map(pick, fresh.data, state.data)
+        keep = ("next_obs", "terminated", "truncated", "local_rewards")
+        info = {k: (v if k in keep else jax.tree.map(pick, fresh.info[k], v))
+                for k, v in state.info.items()}
+        info["rng"] = jnp.where(done, fresh.info["rng"], rng)
+        return state.replace(data=data, obs=pick(fresh.obs, state.obs), info=info)
+
+
+@functools.lru_cache(maxsize=None)
+def _cached_env(config: EnvConfig) -> AssemblyEnv:
+    return AssemblyEnv(config)
+
+
+def make_env(task: str = "square", config: EnvConfig | None = None, **overrides) -> AssemblyEnv:
+    """Build the assembly env; ``overrides`` are :class:`EnvConfig` fields (validated)."""
+    base = config or EnvConfig()
+    unknown = set(overrides) - {f.name for f in base.__dataclass_fields__.values()}
+    if unknown:
+        raise TypeError(f"unknown EnvConfig field(s): {', '.join(sorted(unknown))}")
+    return _cached_env(base.replace(task=task, **overrides))

@@ -1,0 +1,164 @@
+"""Task geometry and the reward terms of Eq 21-30, as pure functions of one env's poses.
+
+All distances are measured in the hole frame G, so "vertical" means along the hole axis also when
+the hole is tilted (Sec 5.3, experiments 3-4); for the paper's untilted hole this is the world z of
+Eq 24-27.
+
+Every term that is summed into the reward is returned under its paper name; the reward is exactly
+their sum. Terms are signed contributions: ``R_theta`` is the *negative* of Eq 23's penalty.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+
+from mjx_assembly import kinematics
+from mjx_assembly.config import EnvConfig
+
+# Names of the terms that add up to the global reward (Eq 30, per step), in logging order.
+REWARD_TERMS = ("R_g", "R_F", "R_workspace", "R_theta", "R_1", "R_2", "shaping")
+# Parts of R_1 logged for diagnosis (not summed again).
+REWARD_PARTS = ("r_L", "r_z", "r_in", "in_virtual_space")
+
+# How far below the entrance plane the tip may be while outside the bore before we call it "went
+# around the fixture" (left the workspace). The walls make this unreachable without penetration.
+_BELOW_PLANE_MARGIN = 0.005
+
+
+class Geometry(NamedTuple):
+    """Pose relations between the shaft tip M and the hole entrance G for one env."""
+
+    tip_in_hole: jax.Array      # [3] P_M in frame G
+    lateral: jax.Array          # L_s of Eq 24: distance from the hole axis
+    vertical: jax.Array         # p_M^z - p_G^z in frame G; > 0 above the entrance
+    depth: jax.Array            # h_s: insertion depth, max(0, -vertical)
+    distance: jax.Array         # |P_M - P_G|
+    quat_tip: jax.Array         # q_M [4], w >= 0
+    quat_hole: jax.Array        # q_G [4], w >= 0
+    quat_alignment: jax.Array   # |q_M . q_G| (Eq 29), or its symmetry-aware counterpart
+    orientation_error: jax.Array  # Δβ: rotation angle between M and G (modulo symmetry if enabled)
+
+
+def geometry(tip_pos: jax.Array, tip_rot: jax.Array, hole_pos: jax.Array, hole_rot: jax.Array,
+             config: EnvConfig) -> Geometry:
+    rel = hole_rot.T @ (tip_pos - hole_pos)
+    lateral = jnp.sqrt(rel[0] ** 2 + rel[1] ** 2 + 1e-18)
+    vertical = rel[2]
+    q_tip = kinematics.rotation_to_quaternion(tip_rot)
+    q_hole = kinematics.rotation_to_quaternion(hole_rot)
+    full_dot = jnp.clip(jnp.abs(jnp.dot(q_tip, q_hole)), 0.0, 1.0)
+    if config.symmetric_orientation:
+        error = _symmetric_orientation_error(hole_rot.T @ tip_rot, config.task)
+        alignment = jnp.cos(error / 2)
+    else:
+        error = 2.0 * jnp.arccos(full_dot)
+        alignment = full_dot
+    return Geometry(
+        tip_in_hole=rel,
+        lateral=lateral,
+        vertical=vertical,
+        depth=jnp.maximum(-vertical, 0.0),
+        distance=jnp.linalg.norm(tip_pos - hole_pos),
+        quat_tip=q_tip,
+        quat_hole=q_hole,
+        quat_alignment=alignment,
+        orientation_error=error,
+    )
+
+
+def _symmetric_orientation_error(rel_rot: jax.Array, task: str) -> jax.Array:
+    """Smallest rotation angle from M to any pose the hole cannot tell apart from G."""
+    axis_cos = jnp.clip(rel_rot[2, 2], -1.0, 1.0)
+    if task == "round":
+        return jnp.arccos(axis_cos)  # only the axis matters for a round shaft
+    angles = []
+    for k in range(4):
+        c, s = math.cos(k * math.pi / 2), math.sin(k * math.pi / 2)
+        yaw = jnp.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]], dtype=rel_rot.dtype)
+        cos_angle = jnp.clip(0.5 * (jnp.trace(rel_rot @ yaw) - 1.0), -1.0, 1.0)
+        angles.append(jnp.arccos(cos_angle))
+    return jnp.min(jnp.stack(angles))
+
+
+def is_success(geo: Geometry, config: EnvConfig) -> jax.Array:
+    """Eq 21's condition: Δl <= l, Δβ <= β and h_s >= h."""
+    return ((geo.lateral <= config.position_tolerance)
+            & (geo.orientation_error <= config.angle_tolerance)
+            & (geo.depth >= config.success_depth))
+
+
+def left_workspace(geo: Geometry, config: EnvConfig) -> jax.Array:
+    outside_bore = geo.lateral > config.hole_width / 2
+    below_plane = geo.vertical < -_BELOW_PLANE_MARGIN
+    return (geo.distance > config.workspace_radius) | (outside_bore & below_plane)
+
+
+def in_virtual_space(geo: Geometry, config: EnvConfig) -> jax.Array:
+    """The sphere of radius VS = σφ around the entrance (Sec 3.5.2), plus the bore itself.
+
+    The paper pays R_2 "after entering the virtual space until assembly completion"; with a 100 mm
+    deep hole and VS ≈ 52 mm a shaft deep in the bore lies outside the sphere, so the bore counts
+    as inside.
+    """
+    in_sphere = geo.distance <= config.virtual_space_radius
+    in_bore = (geo.vertical < 0.0) & (geo.lateral <= config.hole_width / 2)
+    return in_sphere | in_bore
+
+
+def potential(geo: Geometry, config: EnvConfig) -> jax.Array:
+    """Φ(s) = −|P_M − P_G| / VS for potential-based shaping."""
+    return -geo.distance / config.virtual_space_radius
+
+
+def reward_terms(
+    geo: Geometry,
+    joint_step: jax.Array,
+    success: jax.Array,
+    collision: jax.Array,
+    left: jax.Array,
+    prev_potential: jax.Array,
+    config: EnvConfig,
+) -> tuple[dict[str, jax.Array], dict[str, jax.Array]]:
+    """The per-step reward terms (summed into the global reward) and the parts of R_1.
+
+    ``joint_step`` are the six commanded joint increments of this step in rad (Eq 23's θ_i).
+    """
+    f32 = jnp.float32
+    vs = config.virtual_space_radius
+    inside = in_virtual_space(geo, config)
+    r_l = 1.0 - geo.lateral / vs                                       # Eq 24
+    r_z = config.lambda_z * (1.0 - jnp.abs(geo.vertical) / vs)         # Eq 25
+    if config.insertion_reward == "paper":
+        r_in = jnp.exp(1.0 - geo.depth / config.success_depth)         # Eq 26 as printed
+    else:
+        r_in = jnp.exp(geo.depth / config.success_depth)
+    r_1 = r_l + jnp.where(geo.vertical >= 0.0, r_z, r_in)              # Eq 27
+    r_2 = math.pi - jnp.arccos(geo.quat_alignment)                     # Eq 29
+    shaping = config.shaping_potential * (config.gamma * potential(geo, config) - prev_potential)
+    terms = {
+        "R_g": jnp.where(success, config.success_reward, 0.0),          # Eq 21
+        "R_F": jnp.where(collision, config.collision_penalty, 0.0),     # Eq 22
+        "R_workspace": jnp.where(left & ~collision, config.collision_penalty, 0.0),
+        "R_theta": -jnp.log(jnp.sum(jnp.abs(joint_step)) + 1.0),       # Eq 23, as a penalty
+        "R_1": jnp.where(inside, r_1, 0.0),
+        "R_2": jnp.where(inside, r_2, 0.0),
+        "shaping": jnp.where(config.shaping_potential > 0, shaping, 0.0),
+    }
+    parts = {
+        "r_L": jnp.where(inside, r_l, 0.0),
+        "r_z": jnp.where(inside & (geo.vertical >= 0.0), r_z, 0.0),
+        "r_in": jnp.where(inside & (geo.vertical < 0.0), r_in, 0.0),
+        "in_virtual_space": inside,
+    }
+    cast = lambda d: {k: jnp.asarray(v, f32) for k, v in d.items()}
+    return cast(terms), cast(parts)
+
+
+def collision_detected(ft_now: jax.Array, ft_prev: jax.Array, config: EnvConfig) -> jax.Array:
+    """Sec 5.1.2: any axis of the force or moment changing faster than F_max / M_max over the step."""
+    rate = jnp.abs(ft_now - ft_prev) / config.control_dt
+    return jnp.any(rate[:3] > config.force_rate_limit) | jnp.any(rate[3:] > config.torque_rate_limit)
