@@ -1,0 +1,121 @@
+"""Env steps per second while training, beside the env alone, and compile times.
+
+    python benchmarks/train_throughput.py                          # GPU: gpu preset, 1024..4096 envs
+    python benchmarks/train_throughput.py --backend kinematic --num-envs 16 64 --preset cpu
+
+For each env count: (1) the env alone, a jitted ``lax.scan`` of vmapped ``env.step`` with random
+actions; (2) the full training chunk of ``make_train`` (env step + replay add + updates). Times
+exclude compilation, which is reported separately. Prints a markdown table (paste into
+benchmarks/RESULTS.md) and optionally writes it as JSON.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import time
+
+sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+
+import jax  # noqa: E402
+import jax.numpy as jnp  # noqa: E402
+
+
+def env_alone(env, num_envs: int, steps: int, repeats: int) -> tuple[float, float]:
+    """(compile seconds, env steps per second) of ``steps`` vector steps of random actions."""
+
+    def run(carry):
+        state, key = carry
+
+        def body(c, _):
+            s, k = c
+            k, ka = jax.random.split(k)
+            a = jax.random.uniform(ka, (num_envs, env.action_size), minval=-1.0, maxval=1.0)
+            return (jax.vmap(env.step)(s, a), k), None
+
+        return jax.lax.scan(body, (state, key), None, length=steps)[0]
+
+    state = jax.jit(jax.vmap(env.reset))(jax.random.split(jax.random.PRNGKey(0), num_envs))
+    t = time.time()
+    compiled = jax.jit(run).lower((state, jax.random.PRNGKey(1))).compile()
+    compile_s = time.time() - t
+    carry = jax.block_until_ready(compiled((state, jax.random.PRNGKey(1))))  # warm
+    t = time.time()
+    for _ in range(repeats):
+        carry = compiled(carry)
+    jax.block_until_ready(carry)
+    return compile_s, repeats * steps * num_envs / (time.time() - t)
+
+
+def training(config, env, repeats: int) -> tuple[float, float, float]:
+    """(compile seconds, env steps per second, updates per second) of training chunks past warm-up."""
+    from mjx_assembly.training import make_train
+
+    init, run_chunk = make_train(config, env)
+    state = jax.jit(init)(jax.random.PRNGKey(0))
+    t = time.time()
+    compiled = jax.jit(run_chunk).lower(state).compile()
+    compile_s = time.time() - t
+    # Run past the random-action warm-up so that every timed step also updates.
+    while int(jax.device_get(state.counters.vector_steps).min()) <= config.warmup_vector_steps:
+        state, _ = compiled(state)
+    jax.block_until_ready(state)
+    t = time.time()
+    for _ in range(repeats):
+        state, metrics = compiled(state)
+    jax.block_until_ready(metrics)
+    dt = time.time() - t
+    steps = repeats * config.steps_per_chunk * config.num_envs * config.num_seeds
+    updates = repeats * config.steps_per_chunk * config.updates_per_step * config.num_seeds
+    return compile_s, steps / dt, updates / dt
+
+
+def main() -> None:
+    from mjx_assembly.training import build_env, preset
+
+    on_gpu = jax.default_backend() in ("gpu", "cuda", "rocm")
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--preset", default="gpu" if on_gpu else "cpu", help="training preset (gpu|paper|cpu)")
+    p.add_argument("--algo", default="dmddpg", choices=("dmddpg", "maddpg", "ddpg"))
+    p.add_argument("--task", default="square", choices=("square", "round"))
+    p.add_argument("--backend", default=None, choices=("mjx", "kinematic"), help="default: the preset's")
+    p.add_argument("--num-envs", type=int, nargs="+", default=[1024, 4096] if on_gpu else [16])
+    p.add_argument("--steps-per-chunk", type=int, default=50)
+    p.add_argument("--repeats", type=int, default=3, help="timed chunks per measurement")
+    p.add_argument("--json", default=None, help="also write the rows to this JSON file")
+    args = p.parse_args()
+
+    rows = []
+    for n in args.num_envs:
+        overrides = dict(algo=args.algo, task=args.task, num_envs=n, steps_per_chunk=args.steps_per_chunk,
+                         warmup_steps=n)  # one vector step of warm-up
+        if args.backend:
+            overrides["backend"] = args.backend
+        config = preset(args.preset, **overrides)
+        env = build_env(config)
+        env_compile, env_sps = env_alone(env, n, args.steps_per_chunk, args.repeats)
+        train_compile, train_sps, ups = training(config, env, args.repeats)
+        rows.append(dict(device=str(jax.devices()[0].device_kind), backend=config.backend, algo=args.algo,
+                         num_envs=n, batch_size=config.batch_size, updates_per_step=config.updates_per_step,
+                         env_steps_per_sec=env_sps, train_env_steps_per_sec=train_sps,
+                         updates_per_sec=ups, learning_share=1.0 - train_sps / env_sps,
+                         env_compile_s=env_compile, train_compile_s=train_compile))
+        print(f"done {n} envs", file=sys.stderr, flush=True)
+
+    print("| device | backend | algo | envs | batch | upd/step | env alone steps/s | training steps/s "
+          "| updates/s | time spent learning | compile env / train (s) |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|")
+    for r in rows:
+        print(f"| {r['device']} | {r['backend']} | {r['algo']} | {r['num_envs']} | {r['batch_size']} | "
+              f"{r['updates_per_step']} | {r['env_steps_per_sec']:,.0f} | {r['train_env_steps_per_sec']:,.0f} | "
+              f"{r['updates_per_sec']:,.0f} | {r['learning_share']:.0%} | "
+              f"{r['env_compile_s']:.1f} / {r['train_compile_s']:.1f} |")
+    if args.json:
+        with open(args.json, "w") as f:
+            json.dump(rows, f, indent=2)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,261 @@
+"""One pure update for DMDDPG, MADDPG and DDPG, which differ only by configuration.
+
+The three algorithms are one actor-critic update over an *agent layout* (how S and the action split
+into agents) and one switch, ``use_local_critic``:
+
+============  ==========================  ===========================  ===========================
+algorithm     agents (layout)              critics                      actor i ascends
+============  ==========================  ===========================  ===========================
+DMDDPG        2: o_1 → a_1 = joints 1-3,   global Q(S, a_1, a_2) on R_g  Q(S, π(o)) + Q_i(o_i, π_i)
+              o_2 → a_2 = joints 4-6       + local Q_i(o_i, a_i) on r_i  (Eq 16, Table 2 line 23)
+MADDPG        same 2 agents                global Q(S, a_1, a_2) only    Q(S, π(o))  (Eq 3)
+DDPG          1: S → all 6 joints          global Q(S, A) only           Q(S, π(S))  (Fig 12)
+============  ==========================  ===========================  ===========================
+
+Choices the paper leaves open, taken here:
+- One centralized critic is shared by the agents. The agents share one global reward, so per-agent
+  centralized critics (the MADDPG paper's form) would all fit the same target.
+- The actor loss uses every agent's *current* policy action in Q(S, ·). Since θ_i moves only a_i,
+  the joint loss −Q(S, π_1(o_1), π_2(o_2)) − Σ_i Q_i(o_i, π_i(o_i)) gives each agent exactly the
+  per-agent gradient of Eq 16 with the other agents' actions held at their policies.
+- Critics update before the actors on the same batch (Table 2: lines 13-17 before 18-23); targets
+  soft-update after the actors (line 25).
+TD3's twin critics (min of two targets, both for global and local critics), target policy smoothing
+and a delayed actor, and n-step returns (in ``replay.sample``) are config fields, off in the paper preset.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Callable, NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import optax
+
+from mjx_assembly.networks import Actor, Critic
+from mjx_assembly.types import AgentLayout, Batch, NetState, Params
+
+if TYPE_CHECKING:
+    from mjx_assembly.training import TrainConfig
+
+
+@dataclass(frozen=True)
+class AlgorithmSpec:
+    """What distinguishes the three algorithms."""
+
+    multi_agent: bool
+    """Two agents (position: joints 1-3, orientation: joints 4-6) or one agent on S with 6 actions."""
+
+    use_local_critic: bool
+    """Per-agent local critics Q_i(o_i, a_i) on the local rewards r_i, added to the actor loss."""
+
+
+ALGORITHMS: dict[str, AlgorithmSpec] = {
+    "dmddpg": AlgorithmSpec(multi_agent=True, use_local_critic=True),
+    "maddpg": AlgorithmSpec(multi_agent=True, use_local_critic=False),
+    "ddpg": AlgorithmSpec(multi_agent=False, use_local_critic=False),
+}
+
+
+def make_layout(multi_agent: bool, obs_size: int, agent_obs_indices, agent_action_indices) -> AgentLayout:
+    """Agent layout from the env's partition (multi-agent) or one agent seeing all of S."""
+    if multi_agent:
+        obs_sets = [np.asarray(ix, np.int32) for ix in agent_obs_indices]
+        act_sets = [np.asarray(ix, np.int32) for ix in agent_action_indices]
+    else:
+        obs_sets = [np.arange(obs_size, dtype=np.int32)]
+        act_sets = [np.concatenate([np.asarray(ix, np.int32) for ix in agent_action_indices])]
+    width = max(len(ix) for ix in obs_sets)
+    obs_indices = np.zeros((len(obs_sets), width), np.int32)
+    obs_mask = np.zeros((len(obs_sets), width), np.float32)
+    for i, ix in enumerate(obs_sets):
+        obs_indices[i, :len(ix)] = ix
+        obs_mask[i, :len(ix)] = 1.0
+    if len({len(ix) for ix in act_sets}) != 1:
+        raise ValueError("all agents must have the same number of actions")
+    return AgentLayout(obs_indices, obs_mask, np.stack(act_sets))
+
+
+def layout_for_env(algo: str, env) -> AgentLayout:
+    return make_layout(ALGORITHMS[algo].multi_agent, env.obs_size, env.agent_obs_indices,
+                       env.agent_action_indices)
+
+
+# --- splitting and joining the agents ------------------------------------------------------------
+
+def agent_obs(layout: AgentLayout, obs: jax.Array) -> jax.Array:
+    """S [..., S] → padded per-agent observations [..., A, O]."""
+    return obs[..., layout.obs_indices] * layout.obs_mask
+
+
+def agent_actions(layout: AgentLayout, action: jax.Array) -> jax.Array:
+    """Joint env action [..., 6] → per-agent actions [..., A, D]."""
+    return action[..., layout.action_indices]
+
+
+def joint_action(layout: AgentLayout, per_agent: jax.Array, action_size: int) -> jax.Array:
+    """Per-agent actions [..., A, D] → joint env action [..., action_size]."""
+    flat = per_agent.reshape(per_agent.shape[:-2] + (-1,))
+    out = jnp.zeros(per_agent.shape[:-2] + (action_size,), per_agent.dtype)
+    return out.at[..., layout.action_indices.reshape(-1)].set(flat)
+
+
+# --- networks with explicit agent / critic axes --------------------------------------------------
+
+class Nets(NamedTuple):
+    actor: NetState
+    global_critic: NetState
+    local_critic: NetState
+
+
+class Model(NamedTuple):
+    """Pure functions over stacked parameters; built once per config by ``make_model``."""
+
+    init: Callable[[jax.Array], Nets]
+    policy: Callable[[Params, jax.Array], jax.Array]        # (actor params, S[..., S]) → A[..., 6]
+    global_q: Callable[[Params, jax.Array, jax.Array], jax.Array]  # → [C, ...]
+    local_q: Callable[[Params, jax.Array, jax.Array], jax.Array]   # (params, S, A) → [C, ..., A]
+    actor_loss_terms: Callable[[Params, Params, Params, jax.Array], tuple[jax.Array, jax.Array]]
+    update: Callable[[Nets, Batch, jax.Array, jax.Array], tuple[Nets, dict]]
+    layout: AgentLayout
+    use_local_critic: bool
+
+
+def soft_update(target: Params, online: Params, tau: float) -> Params:
+    """θ' ← τ θ + (1 − τ) θ' (Table 2 lines 17 and 25)."""
+    return jax.tree.map(lambda t, o: (1.0 - tau) * t + tau * o, target, online)
+
+
+def _optimizer(lr: float, max_grad_norm: float) -> optax.GradientTransformation:
+    if max_grad_norm > 0:
+        return optax.chain(optax.clip_by_global_norm(max_grad_norm), optax.adam(lr))
+    return optax.adam(lr)
+
+
+def make_model(config: "TrainConfig", layout: AgentLayout, obs_size: int, action_size: int) -> Model:
+    """Build the networks and the update for ``config.algo`` on ``layout``."""
+    spec = ALGORITHMS[config.algo]
+    use_local = spec.use_local_critic
+    n_agents, obs_dim, act_dim = layout.num_agents, layout.agent_obs_size, layout.agent_action_size
+    n_critics = 2 if config.twin_critics else 1
+    actor_net = Actor(action_size=act_dim, hidden_width=config.hidden_width)
+    critic_net = Critic(hidden_width=config.hidden_width)
+    actor_opt = _optimizer(config.actor_lr, config.max_grad_norm)
+    critic_opt = _optimizer(config.critic_lr, config.max_grad_norm)
+
+    # Parameter stacks: actors [A], global critics [C], local critics [C, A].
+    actor_apply = jax.vmap(actor_net.apply, in_axes=(0, -2), out_axes=-2)
+    global_apply = jax.vmap(critic_net.apply, in_axes=(0, None, None))
+    local_apply = jax.vmap(jax.vmap(critic_net.apply, in_axes=(0, -2, -2), out_axes=-1),
+                           in_axes=(0, None, None))
+
+    def init(key: jax.Array) -> Nets:
+        ka, kg, kl = jax.random.split(key, 3)
+        actor_params = jax.vmap(actor_net.init, in_axes=(0, None))(
+            jax.random.split(ka, n_agents), jnp.zeros((obs_dim,)))
+        g_params = jax.vmap(critic_net.init, in_axes=(0, None, None))(
+            jax.random.split(kg, n_critics), jnp.zeros((obs_size,)), jnp.zeros((action_size,)))
+        nets = [NetState(actor_params, actor_params, actor_opt.init(actor_params)),
+                NetState(g_params, g_params, critic_opt.init(g_params))]
+        if use_local:
+            keys = jax.random.split(kl, n_critics * n_agents).reshape(n_critics, n_agents, -1)
+            l_params = jax.vmap(jax.vmap(critic_net.init, in_axes=(0, None, None)),
+                                in_axes=(0, None, None))(keys, jnp.zeros((obs_dim,)), jnp.zeros((act_dim,)))
+            nets.append(NetState(l_params, l_params, critic_opt.init(l_params)))
+        else:
+            nets.append(NetState({}, {}, ()))
+        return Nets(*nets)
+
+    def policy(actor_params: Params, obs: jax.Array) -> jax.Array:
+        return joint_action(layout, actor_apply(actor_params, agent_obs(layout, obs)), action_size)
+
+    def global_q(params: Params, obs: jax.Array, action: jax.Array) -> jax.Array:
+        return global_apply(params, obs, action)
+
+    def local_q(params: Params, obs: jax.Array, action: jax.Array) -> jax.Array:
+        return local_apply(params, agent_obs(layout, obs), agent_actions(layout, action))
+
+    def actor_loss_terms(actor_params, g_params, l_params, obs):
+        """(−mean Q(S, π(o)), −mean Σ_i Q_i(o_i, π_i(o_i))): the two critic paths of Eq 16.
+
+        Only the first critic of a twin pair drives the actor (TD3)."""
+        action = policy(actor_params, obs)
+        global_term = -jnp.mean(global_q(g_params, obs, action)[0])
+        if not use_local:
+            return global_term, jnp.zeros(())
+        local_term = -jnp.mean(jnp.sum(local_q(l_params, obs, action)[0], axis=-1))
+        return global_term, local_term
+
+    def target_action(actor_target, obs, key):
+        action = policy(actor_target, obs)
+        if config.target_noise > 0:
+            noise = jnp.clip(config.target_noise * jax.random.normal(key, action.shape),
+                             -config.target_noise_clip, config.target_noise_clip)
+            action = jnp.clip(action + noise, -1.0, 1.0)
+        return action
+
+    def update(nets: Nets, batch: Batch, key: jax.Array, step: jax.Array) -> tuple[Nets, dict]:
+        """One gradient step of all critics, then (every ``policy_delay`` steps) actors + targets."""
+        actor, gcrit, lcrit = nets
+        next_action = target_action(actor.target_params, batch.next_obs, key)
+
+        # Global critic on the global reward (Table 2 lines 13-16).
+        q_next = jnp.min(global_q(gcrit.target_params, batch.next_obs, next_action), axis=0)
+        y_global = jax.lax.stop_gradient(batch.reward + batch.discount * q_next)
+
+        def global_loss(p):
+            q = global_q(p, batch.obs, batch.action)
+            return jnp.mean(jnp.sum((q - y_global) ** 2, axis=0)), q
+
+        (g_loss, q_pred), g_grad = jax.value_and_grad(global_loss, has_aux=True)(gcrit.params)
+        g_upd, g_opt = critic_opt.update(g_grad, gcrit.opt_state, gcrit.params)
+        gcrit = gcrit._replace(params=optax.apply_updates(gcrit.params, g_upd), opt_state=g_opt)
+        metrics = {"loss/critic_global": g_loss / n_critics, "q/mean": jnp.mean(q_pred[0])}
+
+        # Local critics on the local rewards (Eq 14-15, Table 2 lines 20-22).
+        if use_local:
+            # The env reports one local reward per *env* agent; a layout of A agents uses the first A.
+            r_local = batch.local_rewards[..., :n_agents]
+            lq_next = jnp.min(local_q(lcrit.target_params, batch.next_obs, next_action), axis=0)
+            y_local = jax.lax.stop_gradient(r_local + batch.discount[:, None] * lq_next)
+
+            def local_loss(p):
+                q = local_q(p, batch.obs, batch.action)
+                return jnp.mean(jnp.sum((q - y_local) ** 2, axis=(0, 2)))
+
+            l_loss, l_grad = jax.value_and_grad(local_loss)(lcrit.params)
+            l_upd, l_opt = critic_opt.update(l_grad, lcrit.opt_state, lcrit.params)
+            lcrit = lcrit._replace(params=optax.apply_updates(lcrit.params, l_upd), opt_state=l_opt)
+            metrics["loss/critic_local"] = l_loss / (n_critics * n_agents)
+        else:
+            metrics["loss/critic_local"] = jnp.zeros(())
+
+        def actor_step(actor, gcrit, lcrit):
+            def loss(p):
+                g_term, l_term = actor_loss_terms(p, gcrit.params, lcrit.params, batch.obs)
+                return g_term + config.local_critic_weight * l_term
+
+            a_loss, a_grad = jax.value_and_grad(loss)(actor.params)
+            a_upd, a_opt = actor_opt.update(a_grad, actor.opt_state, actor.params)
+            actor = actor._replace(params=optax.apply_updates(actor.params, a_upd), opt_state=a_opt)
+            tau = config.tau
+            actor = actor._replace(target_params=soft_update(actor.target_params, actor.params, tau))
+            gcrit = gcrit._replace(target_params=soft_update(gcrit.target_params, gcrit.params, tau))
+            lcrit = lcrit._replace(target_params=soft_update(lcrit.target_params, lcrit.params, tau))
+            return actor, gcrit, lcrit, a_loss
+
+        if config.policy_delay > 1:
+            def skip(actor, gcrit, lcrit):
+                return actor, gcrit, lcrit, jnp.zeros(())
+            actor, gcrit, lcrit, a_loss = jax.lax.cond(
+                step % config.policy_delay == 0, actor_step, skip, actor, gcrit, lcrit)
+        else:
+            actor, gcrit, lcrit, a_loss = actor_step(actor, gcrit, lcrit)
+        metrics["loss/actor"] = a_loss
+        return Nets(actor, gcrit, lcrit), metrics
+
+    return Model(init=init, policy=policy, global_q=global_q, local_q=local_q,
+                 actor_loss_terms=actor_loss_terms, update=update, layout=layout,
+                 use_local_critic=use_local)

@@ -1,0 +1,94 @@
+"""Orbax checkpoints of the whole learner state, plus the run's config as JSON.
+
+A checkpoint holds everything in ``LearnerState`` (online and target parameters, optimizer states,
+replay buffer, env states, RNG, counters), so a restored run continues bit-for-bit where it
+stopped. The step number of a checkpoint is the number of chunks run. Restoring needs the target
+structure, which is ``jax.eval_shape(init, key)``: nothing is computed or compiled for it.
+"""
+
+from __future__ import annotations
+
+import os
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+import orbax.checkpoint as ocp
+
+from mjx_assembly.types import LearnerState
+
+
+class Checkpointer:
+    """Save every ``every`` chunks into ``directory``, keeping the newest ``keep``."""
+
+    def __init__(self, directory: str, every: int, keep: int):
+        self.every = every
+        self.manager = ocp.CheckpointManager(
+            os.path.abspath(directory),
+            options=ocp.CheckpointManagerOptions(max_to_keep=keep, create=True),
+        )
+
+    def latest_step(self) -> int | None:
+        return self.manager.latest_step()
+
+    def all_steps(self) -> list[int]:
+        return list(self.manager.all_steps())
+
+    def should_save(self, chunk: int) -> bool:
+        return chunk % self.every == 0
+
+    def save(self, chunk: int, state: LearnerState, config: dict, meta: dict | None = None,
+             force: bool = False) -> bool:
+        """Save ``state`` as step ``chunk`` (asynchronous; ``wait`` or ``close`` to finish)."""
+        if not (force or self.should_save(chunk)) or chunk in self.all_steps():
+            return False
+        args = ocp.args.Composite(state=ocp.args.StandardSave(_strip_empty(state)),
+                                  config=ocp.args.JsonSave(config),
+                                  meta=ocp.args.JsonSave(meta or {}))
+        return bool(self.manager.save(chunk, args=args, force=True))
+
+    def restore(self, abstract_state: Any, step: int | None = None) -> tuple[LearnerState, dict, dict]:
+        """(state, config dict, meta dict) of checkpoint ``step`` (default: the latest)."""
+        step = self.latest_step() if step is None else step
+        if step is None:
+            raise FileNotFoundError("no checkpoint to restore")
+        abstract = jax.tree.map(ocp.utils.to_shape_dtype_struct, abstract_state)
+        out = self.manager.restore(step, args=ocp.args.Composite(
+            state=ocp.args.StandardRestore(_strip_empty(abstract)), config=ocp.args.JsonRestore(),
+            meta=ocp.args.JsonRestore()))
+        return _refill_empty(abstract, out["state"]), out["config"], out["meta"]
+
+    def wait(self) -> None:
+        self.manager.wait_until_finished()
+
+    def close(self) -> None:
+        self.manager.wait_until_finished()
+        self.manager.close()
+
+
+def read_config(directory: str, step: int | None = None) -> dict:
+    """The config JSON stored with a checkpoint, without restoring the state."""
+    manager = ocp.CheckpointManager(os.path.abspath(directory))
+    step = manager.latest_step() if step is None else step
+    if step is None:
+        raise FileNotFoundError(f"no checkpoint in {directory}")
+    out = manager.restore(step, args=ocp.args.Composite(config=ocp.args.JsonRestore()))
+    manager.close()
+    return out["config"]
+
+
+# Orbax refuses zero-size arrays, and mjx.Data has some (e.g. ``act`` for a model without
+# activation states). They carry no data: save None in their place and rebuild them from the
+# target structure on restore.
+
+def _strip_empty(tree: Any) -> Any:
+    return jax.tree.map(lambda x: None if x.size == 0 else x, tree)
+
+
+def _refill_empty(abstract: Any, restored: Any) -> Any:
+    leaves, treedef = jax.tree.flatten(abstract)
+    got = jax.tree.leaves(restored, is_leaf=lambda x: x is None)
+    if len(got) != len(leaves):
+        raise ValueError("restored checkpoint does not match the learner state's structure")
+    return treedef.unflatten([jnp.zeros(a.shape, a.dtype) if a.size == 0 else r
+                              for a, r in zip(leaves, got)])

@@ -1,0 +1,114 @@
+"""Host-side run logging between chunks: metrics.jsonl, optional TensorBoard, a tqdm progress bar.
+
+One ``metrics.jsonl`` row per chunk. Keys always present: ``chunk, episodes, env_steps, wall_time,
+env_steps_per_sec, mean_episode_return, cumulative_average_return, success_rate, collision_rate,
+out_of_workspace_rate, episode_length, reward/<term>..., loss/critic_global, loss/critic_local,
+loss/actor, q/mean``. With several seeds every learner value is a list with one entry per seed.
+Values with nothing to average (no episode ended in the chunk, no update yet) are ``null``.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+from typing import Any, Iterable
+
+REQUIRED_KEYS = ("chunk", "episodes", "env_steps", "wall_time", "env_steps_per_sec",
+                 "mean_episode_return", "cumulative_average_return", "success_rate", "collision_rate",
+                 "out_of_workspace_rate", "episode_length", "loss/critic_global", "loss/critic_local",
+                 "loss/actor", "q/mean")
+
+
+def _mean(value: Any) -> float | None:
+    """Mean over seeds of a row value, ignoring nulls (None when nothing is left)."""
+    values = value if isinstance(value, list) else [value]
+    values = [v for v in values if v is not None and not (isinstance(v, float) and math.isnan(v))]
+    return sum(values) / len(values) if values else None
+
+
+def _total(value: Any) -> float:
+    return sum(value) if isinstance(value, list) else value
+
+
+class MetricsWriter:
+    """Appends rows to ``run_dir/metrics.jsonl``; mirrors scalars to TensorBoard if available."""
+
+    def __init__(self, run_dir: str, tensorboard: bool = True, resume_from_chunk: int | None = None):
+        self.path = os.path.join(run_dir, "metrics.jsonl")
+        if resume_from_chunk is not None:
+            self._truncate(resume_from_chunk)
+        self._file = open(self.path, "a")
+        self._tb = None
+        if tensorboard:
+            try:
+                from tensorboardX import SummaryWriter
+            except ImportError:
+                pass
+            else:
+                self._tb = SummaryWriter(os.path.join(run_dir, "tensorboard"))
+
+    def _truncate(self, last_chunk: int) -> None:
+        """Drop rows after the checkpoint a run resumes from, so that no chunk appears twice."""
+        if not os.path.exists(self.path):
+            return
+        with open(self.path) as f:
+            rows = [line for line in f if line.strip() and json.loads(line)["chunk"] <= last_chunk]
+        with open(self.path, "w") as f:
+            f.writelines(rows)
+
+    def write(self, row: dict) -> None:
+        self._file.write(json.dumps(row) + "\n")
+        self._file.flush()
+        if self._tb is not None:
+            step = int(_total(row["env_steps"]))
+            for key, value in row.items():
+                mean = _mean(value) if key != "chunk" else None
+                if mean is not None:
+                    self._tb.add_scalar(key, mean, step)
+
+    def close(self) -> None:
+        self._file.close()
+        if self._tb is not None:
+            self._tb.close()
+
+
+def read_metrics(run_dir: str) -> list[dict]:
+    with open(os.path.join(run_dir, "metrics.jsonl")) as f:
+        return [json.loads(line) for line in f if line.strip()]
+
+
+class Progress:
+    """tqdm bar over episodes with env steps/s, ETA, recent mean return and success rate."""
+
+    def __init__(self, total_episodes: int, initial: int = 0, enabled: bool = True):
+        from tqdm import tqdm
+
+        self.bar = tqdm(total=total_episodes, initial=initial, unit="ep", dynamic_ncols=True,
+                        disable=not enabled, smoothing=0.1)
+
+    def update(self, row: dict) -> None:
+        episodes = int(_mean(row["episodes"]) or 0)
+        self.bar.update(max(0, min(episodes, self.bar.total) - self.bar.n))
+        fmt = lambda v, spec: "-" if v is None else format(v, spec)
+        self.bar.set_postfix_str(
+            f"steps/s {fmt(row['env_steps_per_sec'], '.0f')} "
+            f"return {fmt(_mean(row['mean_episode_return']), '.1f')} "
+            f"success {fmt(_mean(row['success_rate']), '.0%')}", refresh=False)
+
+    def close(self) -> None:
+        self.bar.close()
+
+
+def summary(rows: Iterable[dict]) -> str:
+    """One line about a run's first and last chunks, for the end of a CLI run."""
+    rows = list(rows)
+    if not rows:
+        return "no chunks run"
+    first, last = rows[0], rows[-1]
+    fmt = lambda v: "n/a" if v is None else f"{v:.2f}"
+    return (f"{_total(last['episodes'])} episodes, {_total(last['env_steps'])} env steps in "
+            f"{last['wall_time']:.0f} s; mean episode return {fmt(_mean(first['mean_episode_return']))}"
+            f" (first chunk) -> {fmt(_mean(last['mean_episode_return']))} (last chunk); success rate "
+            f"{fmt(_mean(last['success_rate']))}; cumulative average return "
+            f"{fmt(_mean(last['cumulative_average_return']))}")

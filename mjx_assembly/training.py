@@ -1,0 +1,422 @@
+"""Training configuration and the jit-able training chunk.
+
+``make_train(config, env)`` returns two pure functions, ``init(key) -> LearnerState`` and
+``run_chunk(LearnerState) -> (LearnerState, chunk_metrics)``. A chunk is a ``lax.scan`` over
+``steps_per_chunk`` vector steps, each of which steps all envs, writes their transitions into the
+on-device replay buffer and runs ``updates_per_step`` gradient updates; nothing leaves the device
+inside a chunk. The caller applies ``jax.jit`` (and, for issue 5, shardings) and runs the host
+loop between chunks (logging, progress, checkpoints: see ``train.py``).
+
+Multi-device (issue 5): the learner state keeps the env axis E explicit and leading in the env
+state and second in the replay (``[T, E, ...]``), so a ``jax.sharding.Mesh`` with a data axis can
+shard both over E and replicate the parameters; the update is written on a global batch, so
+under ``jit`` with those shardings XLA inserts the gradient reduction.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from typing import Any, Callable, Literal
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from mjx_assembly import replay
+from mjx_assembly.algorithms import ALGORITHMS, Nets, layout_for_env, make_model
+from mjx_assembly.config import BACKENDS, TASKS, ConfigError, EnvConfig, experiment_config
+from mjx_assembly.types import Counters, LearnerState, Transition
+
+PRESETS_DOC = {
+    "paper": "Table 3: γ 0.99, actor lr 1e-4, critic lr 1e-3, τ 0.01, batch 64, 15000 episodes.",
+    "gpu": "thousands of envs on one GPU: 4096 envs, batch 4096, 16 updates per vector step.",
+    "cpu": "tiny: kinematic toy env near the paper's task (50-step episodes, shaping, joint angles "
+           "observed, TD3 tricks), 16 envs, small nets; about a minute on a laptop CPU.",
+}
+
+
+@dataclasses.dataclass(frozen=True)
+class TrainConfig:
+    """One training run. Defaults are the paper preset (Table 3) unless a docstring says otherwise."""
+
+    # --- what to train ---
+    algo: Literal["dmddpg", "maddpg", "ddpg"] = "dmddpg"
+    """DMDDPG (Sec 3.3), MADDPG (Sec 2.1) or single-agent DDPG (Sec 4.3.1)."""
+
+    task: Literal["square", "round"] = "square"
+    """Which hole (Sec 4.2.2)."""
+
+    backend: Literal["mjx", "kinematic"] = "mjx"
+    """Env physics: 'mjx' contact physics, or the 'kinematic' toy (no contact)."""
+
+    experiment: int = 1
+    """Hole-pose randomization of Sec 5.3: 1 fixed, 2 position varied, 3 tilted 45°, 4 both."""
+
+    max_episode_steps: int = 1000
+    """Env step limit per episode (truncation, bootstrapped)."""
+
+    env_overrides: tuple[tuple[str, Any], ...] = ()
+    """Extra ``EnvConfig`` fields as (name, value) pairs, applied after the experiment's settings."""
+
+    # --- scale ---
+    num_envs: int = 64
+    """Parallel envs. The paper ran one Gazebo env; parallel envs are ours. Each env step is one
+    transition, so with 64 envs one vector step adds 64 transitions."""
+
+    total_episodes: int = 15000
+    """Stop once this many episodes have finished, over all envs (Table 3: 15000)."""
+
+    num_seeds: int = 1
+    """Independent learners trained side by side in one program (vmap over seeds)."""
+
+    seed: int = 0
+    """Base PRNG seed; with several seeds, seed s uses split(PRNGKey(seed), num_seeds)[s]."""
+
+    # --- networks and optimization (Table 3, Sec 4.2.1) ---
+    hidden_width: int = 256
+    """Width of the two hidden layers of every actor and critic (3 dense layers each; the paper
+    gives no width)."""
+
+    gamma: float = 0.99
+    """Discount γ (Table 3); also passed to the env's potential-based shaping."""
+
+    actor_lr: float = 1e-4
+    """Adam learning rate of the actors α^π (Table 3)."""
+
+    critic_lr: float = 1e-3
+    """Adam learning rate of all critics α^Q (Table 3)."""
+
+    tau: float = 0.01
+    """Soft target update rate τ (Table 3)."""
+
+    batch_size: int = 64
+    """Transitions per gradient update (Table 3: 64)."""
+
+    updates_per_step: int = 4
+    """Gradient updates per vector step (all envs stepping once). Not in the paper (one env, one
+    update per step); with 64 envs, 4 updates of 64 give one sampled transition per new one."""
+
+    max_grad_norm: float = 0.0
+    """Clip gradients to this global norm; 0 disables (paper)."""
+
+    local_critic_weight: float = 1.0
+    """Weight of the local-critic path in the DMDDPG actor loss (Eq 16 adds them: 1)."""
+
+    # --- exploration (Table 2 line 8: a = π(o) + N) ---
+    exploration_noise: float = 0.1
+    """Std of the exploration process N in action units (an action of 1 is one max joint step);
+    the paper does not give it."""
+
+    noise_type: Literal["gaussian", "ou"] = "gaussian"
+    """'gaussian': independent per step. 'ou': Ornstein-Uhlenbeck, reset at every episode start."""
+
+    ou_theta: float = 0.15
+    """Mean reversion per step of the OU process."""
+
+    warmup_steps: int = 2000
+    """Transitions (over all envs) collected with uniform random actions before learning starts."""
+
+    # --- replay ---
+    replay_capacity: int = 1_000_000
+    """Transitions the replay buffer holds (rounded up to whole vector steps)."""
+
+    # --- optional TD3 / n-step (off in the paper preset) ---
+    twin_critics: bool = False
+    """Two critics of each kind, bootstrapping from the min of their targets (TD3)."""
+
+    target_noise: float = 0.0
+    """Std of the target policy smoothing noise (TD3: 0.2); 0 disables."""
+
+    target_noise_clip: float = 0.5
+    """Clip of the target smoothing noise."""
+
+    policy_delay: int = 1
+    """Update actors and targets every this many critic updates (TD3: 2)."""
+
+    n_step: int = 1
+    """Length of the n-step return sum (1: the paper's one-step targets)."""
+
+    # --- chunks and checkpoints ---
+    steps_per_chunk: int = 100
+    """Vector steps per chunk (one jitted lax.scan; the host logs between chunks)."""
+
+    checkpoint_every: int = 10
+    """Save the whole learner state every this many chunks (a killed run loses at most this)."""
+
+    keep_checkpoints: int = 3
+    """Checkpoints kept on disk (the newest)."""
+
+    def __post_init__(self) -> None:
+        def fail(msg: str) -> None:
+            raise ConfigError(msg)
+
+        if self.algo not in ALGORITHMS:
+            fail(f"algo must be one of {tuple(ALGORITHMS)}, got {self.algo!r}")
+        if self.task not in TASKS:
+            fail(f"task must be one of {TASKS}, got {self.task!r}")
+        if self.backend not in BACKENDS:
+            fail(f"backend must be one of {BACKENDS}, got {self.backend!r}")
+        if self.experiment not in (1, 2, 3, 4):
+            fail(f"experiment must be 1, 2, 3 or 4, got {self.experiment}")
+        for name in ("max_episode_steps", "num_envs", "total_episodes", "num_seeds", "hidden_width",
+                     "batch_size", "updates_per_step", "policy_delay", "n_step", "steps_per_chunk",
+                     "checkpoint_every", "keep_checkpoints", "replay_capacity"):
+            value = getattr(self, name)
+            if not isinstance(value, int) or isinstance(value, bool) or value < 1:
+                fail(f"{name} must be an integer >= 1, got {value!r}")
+        if self.warmup_steps < 0:
+            fail(f"warmup_steps must be >= 0, got {self.warmup_steps}")
+        if not 0.0 <= self.gamma <= 1.0:
+            fail(f"gamma must lie in [0, 1], got {self.gamma}")
+        if not 0.0 < self.tau <= 1.0:
+            fail(f"tau must lie in (0, 1], got {self.tau}")
+        for name in ("actor_lr", "critic_lr"):
+            if not getattr(self, name) > 0:
+                fail(f"{name} must be > 0, got {getattr(self, name)}")
+        for name in ("max_grad_norm", "exploration_noise", "target_noise", "target_noise_clip",
+                     "local_critic_weight"):
+            if getattr(self, name) < 0:
+                fail(f"{name} must be >= 0, got {getattr(self, name)}")
+        if not 0.0 <= self.ou_theta <= 1.0:
+            fail(f"ou_theta must lie in [0, 1], got {self.ou_theta}")
+        if self.noise_type not in ("gaussian", "ou"):
+            fail(f"noise_type must be 'gaussian' or 'ou', got {self.noise_type!r}")
+        if self.replay_slots < self.n_step + 1:
+            fail("replay_capacity must hold more than n_step vector steps")
+        self.env_config()  # validates the env fields (raises ConfigError naming the field)
+
+    # --- derived ---
+    @property
+    def replay_slots(self) -> int:
+        """Ring-buffer slots T: one per vector step."""
+        return max(-(-self.replay_capacity // self.num_envs), 2)
+
+    @property
+    def warmup_vector_steps(self) -> int:
+        """Random-action vector steps before learning; at least n_step so sampling is valid."""
+        return max(-(-self.warmup_steps // self.num_envs), self.n_step)
+
+    def env_config(self) -> EnvConfig:
+        """The EnvConfig of this run: task, backend, step limit, the experiment's hole pose, overrides."""
+        names = {f.name for f in dataclasses.fields(EnvConfig)}
+        for key, _ in self.env_overrides:
+            if key not in names:
+                raise ConfigError(f"env override {key!r} is not an EnvConfig field")
+        base = EnvConfig(task=self.task, backend=self.backend, max_episode_steps=self.max_episode_steps,
+                         gamma=self.gamma)
+        return experiment_config(self.experiment, base).replace(**dict(self.env_overrides))
+
+    def replace(self, **changes) -> "TrainConfig":
+        return dataclasses.replace(self, **changes)
+
+    def to_dict(self) -> dict:
+        d = dataclasses.asdict(self)
+        d["env_overrides"] = {k: v for k, v in self.env_overrides}
+        return d
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "TrainConfig":
+        d = dict(d)
+        overrides = d.get("env_overrides", {})
+        if isinstance(overrides, dict):
+            overrides = overrides.items()
+        d["env_overrides"] = tuple((k, tuple(v) if isinstance(v, list) else v) for k, v in overrides)
+        return cls(**d)
+
+
+def preset(name: str, **overrides) -> TrainConfig:
+    """A named preset with overrides: 'paper' (Table 3), 'gpu' (thousands of envs) or 'cpu' (tiny)."""
+    if name == "paper":
+        base = TrainConfig()
+    elif name == "gpu":
+        # Not the paper's: batch 64 cannot keep up with 4096 envs. One update of 4096 per 256 new
+        # transitions (16 updates per vector step of 4096).
+        base = TrainConfig(num_envs=4096, batch_size=4096, updates_per_step=16,
+                           replay_capacity=4_000_000, warmup_steps=100_000, steps_per_chunk=50)
+    elif name == "cpu":
+        # The kinematic toy with a start near the hole, short episodes and shaping toward the hole,
+        # so that a CPU run shows learning within minutes. Not the paper's task difficulty.
+        # TD3's twin critics and target smoothing keep the small critics from overestimating
+        # (without them Q drifted far above the returns in this setting); joint angles in the
+        # observations (not in the paper's S) made all three algorithms learn more reliably.
+        base = TrainConfig(backend="kinematic", num_envs=16, hidden_width=64, total_episodes=2500,
+                           max_episode_steps=50, batch_size=128, updates_per_step=2,
+                           actor_lr=1e-3, replay_capacity=50_000, warmup_steps=1000,
+                           exploration_noise=0.2, steps_per_chunk=50, checkpoint_every=10,
+                           twin_critics=True, target_noise=0.2, policy_delay=2,
+                           env_overrides=(("shaping_potential", 1.0), ("obs_joint_angles", True)))
+    else:
+        raise ConfigError(f"preset must be one of {tuple(PRESETS_DOC)}, got {name!r}")
+    return base.replace(**overrides) if overrides else base
+
+
+def build_env(config: TrainConfig):
+    """The env of ``config`` through the package's ``make_env``."""
+    from mjx_assembly import make_env  # the env module pulls in mujoco; import only when needed
+
+    env_cfg = config.env_config()
+    return make_env(env_cfg.task, config=env_cfg)
+
+
+# --- the chunk -------------------------------------------------------------------------------------
+
+def _outcome_keys(env_metrics: dict) -> list[str]:
+    return [k for k in ("success", "collision", "out_of_workspace", "nan") if k in env_metrics]
+
+
+def make_train(config: TrainConfig, env) -> tuple[Callable[[jax.Array], LearnerState],
+                                                  Callable[[LearnerState], tuple[LearnerState, dict]]]:
+    """Pure ``init(key)`` and ``run_chunk(state)`` for ``config`` on ``env`` (not jitted).
+
+    With ``config.num_seeds > 1`` both are vmapped over a leading seed axis of the learner state
+    and every chunk metric gets that axis too.
+    """
+    layout = layout_for_env(config.algo, env)
+    obs_size, action_size = int(env.obs_size), int(env.action_size)
+    model = make_model(config, layout, obs_size, action_size)
+    num_envs = config.num_envs
+    warmup = config.warmup_vector_steps
+
+    def transition_of(obs, action, state) -> Transition:
+        info = state.info
+        return Transition(obs=obs, action=action, reward=state.reward,
+                          local_rewards=info["local_rewards"], next_obs=info["next_obs"],
+                          terminated=info["terminated"], done=state.done)
+
+    def init_one(key: jax.Array) -> LearnerState:
+        k_net, k_env, k_run = jax.random.split(key, 3)
+        nets = model.init(k_net)
+        env_state = jax.vmap(env.reset)(jax.random.split(k_env, num_envs))
+        # Shapes of one transition, without running a step.
+        example = jax.eval_shape(
+            lambda s: transition_of(s.obs, jnp.zeros((num_envs, action_size)),
+                                    jax.vmap(env.step)(s, jnp.zeros((num_envs, action_size)))),
+            env_state)
+        example = jax.tree.map(lambda x: jnp.zeros(x.shape, x.dtype), example)
+        counters = Counters(vector_steps=jnp.int32(0), updates=jnp.int32(0), chunks=jnp.int32(0),
+                            episodes=jnp.int32(0), return_sum=jnp.float32(0.0))
+        return LearnerState(actor=nets.actor, global_critic=nets.global_critic,
+                            local_critic=nets.local_critic,
+                            replay=replay.init(example, config.replay_slots), env_state=env_state,
+                            noise_state=jnp.zeros((num_envs, action_size), jnp.float32),
+                            key=k_run, counters=counters)
+
+    def explore(ls: LearnerState, obs, key):
+        k_noise, k_rand = jax.random.split(key)
+        eps = jax.random.normal(k_noise, (num_envs, action_size))
+        if config.noise_type == "ou":
+            noise = ls.noise_state * (1.0 - config.ou_theta) + config.exploration_noise * eps
+        else:
+            noise = config.exploration_noise * eps
+        action = jnp.clip(model.policy(ls.actor.params, obs) + noise, -1.0, 1.0)
+        random_action = jax.random.uniform(k_rand, (num_envs, action_size), minval=-1.0, maxval=1.0)
+        action = jnp.where(ls.counters.vector_steps < warmup, random_action, action)
+        return action, noise
+
+    def updates(nets: Nets, rb, key, first_update):
+        def one(carry, inp):
+            nets = carry
+            k, j = inp
+            k_sample, k_update = jax.random.split(k)
+            batch = replay.sample(rb, k_sample, config.batch_size, config.gamma, config.n_step)
+            return model.update(nets, batch, k_update, first_update + j)
+
+        keys = jax.random.split(key, config.updates_per_step)
+        nets, metrics = jax.lax.scan(one, nets, (keys, jnp.arange(config.updates_per_step)))
+        return nets, jax.tree.map(jnp.mean, metrics)
+
+    loss_keys = ("loss/critic_global", "loss/critic_local", "loss/actor", "q/mean")
+
+    def step(ls: LearnerState, _):
+        key, k_act, k_upd = jax.random.split(ls.key, 3)
+        obs = ls.env_state.obs
+        action, noise = explore(ls, obs, k_act)
+        env_state = jax.vmap(env.step)(ls.env_state, action)
+        done = env_state.done
+        rb = replay.add(ls.replay, transition_of(obs, action, env_state))
+        noise = noise * (1.0 - done)[:, None]  # OU restarts with every episode
+
+        learning = ls.counters.vector_steps >= warmup
+        nets = Nets(ls.actor, ls.global_critic, ls.local_critic)
+
+        def skip(nets, rb, key, first):
+            return nets, {k: jnp.zeros(()) for k in loss_keys}
+
+        nets, losses = jax.lax.cond(learning, updates, skip, nets, rb, k_upd, ls.counters.updates)
+
+        m = env_state.metrics
+        finished = jnp.sum(done)
+        step_stats = {
+            "finished": finished,
+            "return_sum": jnp.sum(done * m["episode_return"]),
+            "length_sum": jnp.sum(done * m["episode_length"]),
+            "learning": learning.astype(jnp.float32),
+            **{f"{k}_sum": jnp.sum(done * m[k]) for k in _outcome_keys(m)},
+            **{k: jnp.mean(v) for k, v in m.items() if k.startswith("reward/")},
+            **{k: v * learning for k, v in losses.items()},
+        }
+        c = ls.counters
+        counters = Counters(vector_steps=c.vector_steps + 1,
+                            updates=c.updates + learning.astype(jnp.int32) * config.updates_per_step,
+                            chunks=c.chunks, episodes=c.episodes + finished.astype(jnp.int32),
+                            return_sum=c.return_sum + step_stats["return_sum"])
+        ls = LearnerState(actor=nets.actor, global_critic=nets.global_critic,
+                          local_critic=nets.local_critic, replay=rb, env_state=env_state,
+                          noise_state=noise, key=key, counters=counters)
+        return ls, step_stats
+
+    def run_chunk_one(ls: LearnerState) -> tuple[LearnerState, dict]:
+        ls, stats = jax.lax.scan(step, ls, None, length=config.steps_per_chunk)
+        ls = ls._replace(counters=ls.counters._replace(chunks=ls.counters.chunks + 1))
+        total = jax.tree.map(jnp.sum, stats)
+        finished = total["finished"]
+        per_episode = lambda v: jnp.where(finished > 0, v / jnp.maximum(finished, 1), jnp.nan)
+        learning_steps = jnp.maximum(total["learning"], 1)
+        c = ls.counters
+        out = {
+            "episodes": c.episodes,
+            "env_steps": c.vector_steps * num_envs,  # int32: fine below 2^31 env steps per seed
+            "updates": c.updates,
+            "episodes_this_chunk": finished,
+            "mean_episode_return": per_episode(total["return_sum"]),
+            "cumulative_average_return": jnp.where(c.episodes > 0, c.return_sum / jnp.maximum(c.episodes, 1),
+                                                   jnp.nan),
+            "episode_length": per_episode(total["length_sum"]),
+        }
+        for k in ("success", "collision", "out_of_workspace", "nan"):
+            if f"{k}_sum" in total:
+                name = "nan_rate" if k == "nan" else f"{k}_rate"
+                out[name] = per_episode(total[f"{k}_sum"])
+        for k, v in total.items():
+            if k.startswith("reward/"):
+                out[k] = v / config.steps_per_chunk
+        for k in loss_keys:
+            out[k] = jnp.where(total["learning"] > 0, total[k] / learning_steps, jnp.nan)
+        return ls, out
+
+    if config.num_seeds == 1:
+        return init_one, run_chunk_one
+
+    def init(key: jax.Array) -> LearnerState:
+        return jax.vmap(init_one)(jax.random.split(key, config.num_seeds))
+
+    return init, jax.vmap(run_chunk_one)
+
+
+def seed_key(config: TrainConfig) -> jax.Array:
+    """The root PRNG key of a run (raw uint32[2], so that orbax stores it as a plain array)."""
+    return jax.random.PRNGKey(config.seed)
+
+
+def chunk_row(metrics: dict) -> dict:
+    """Device chunk metrics → JSON-ready values (floats or lists per seed; NaN → None)."""
+    row = {}
+    for k, v in metrics.items():
+        a = np.asarray(v)
+        if a.ndim == 0:
+            x = a.item()
+            row[k] = None if isinstance(x, float) and math.isnan(x) else x
+        else:
+            row[k] = [None if isinstance(x, float) and math.isnan(x) else x for x in a.tolist()]
+    return row

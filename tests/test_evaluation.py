@@ -1,0 +1,242 @@
+"""Evaluation: the scripted expert's success rate is reproduced, trials are first episodes only,
+the Table 4 / Table 6 layouts match the paper, checkpoints load (and bad ones fail in one line)."""
+
+import csv
+import importlib.util
+import json
+import math
+import os
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from mjx_assembly import evaluation as ev
+from mjx_assembly.config import EnvConfig
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+
+
+def _eval_py():
+    spec = importlib.util.spec_from_file_location("eval_cli", os.path.join(ROOT, "eval.py"))
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def _expert_eval(experiment, task="square", backend="kinematic", trials=3, **kw):
+    from mjx_assembly import make_env
+
+    cfg = ev.eval_env_config(EnvConfig(task=task, backend=backend), experiment)
+    env = make_env(task, config=cfg)
+    records = ev.evaluate_policy(env, ev.expert_policy(env), ev.EvalConfig(trials=trials, **kw))
+    return env, records, ev.summarize(records, cfg.control_dt)
+
+
+@pytest.mark.parametrize("experiment,task", [(1, "square"), (4, "round")])
+def test_expert_success_rate_reproduced_kinematic(experiment, task):
+    env, records, s = _expert_eval(experiment, task)
+    assert s["trials"] == 3 and s["success_rate"] == 1.0
+    assert s["failures"] == {"collision": 0, "out_of_workspace": 0, "timeout": 0, "nan": 0}
+    # The expert's episodes take 64-93 steps: 6.4-9.3 s of simulated time at ΔT = 0.1 s.
+    assert 6.0 <= s["time_per_assembly_s"] <= 9.5
+    assert s["time_std_s"] >= 0.0
+    # First episode only: the env auto-resets after success, and nothing of the next episode counts.
+    assert (records["length"] < 100).all()
+    np.testing.assert_allclose(records["length"] * 0.1, s["time_per_assembly_s"], atol=0.5)
+    if experiment == 4:  # the hole is tilted 45° and moved within ±0.1 m
+        np.testing.assert_allclose(records["hole_tilt_deg"], 45.0, atol=1e-3)
+        assert np.ptp(records["hole_x"]) > 0 and np.abs(records["hole_x"]).max() <= 0.1 + 1e-6
+
+
+def test_step_limit_is_a_timeout():
+    _, records, s = _expert_eval(1, trials=2, max_steps=10, chunk_steps=4)
+    assert s["success_rate"] == 0.0 and s["timeout_rate"] == 1.0
+    assert s["time_per_assembly_s"] is None and s["time_std_s"] is None
+    assert (records["length"] == 10).all()  # chunks overshoot the limit; steps past it don't count
+
+
+@pytest.mark.slow
+def test_expert_success_rate_reproduced_mjx():
+    """One tiny check on the contact-physics backend (2 trials; ~110 s on a 2-core CPU, mostly
+    the MJX compile and ~90 contact steps)."""
+    _, records, s = _expert_eval(1, backend="mjx", trials=2)
+    assert s["success_rate"] == 1.0 and s["collision_rate"] == 0.0
+    assert 6.0 <= s["time_per_assembly_s"] <= 9.5
+
+
+# ----------------------------------------------------------------------------- tables and files
+
+def _fake_records(n, successes, length=80, outcome="collision"):
+    rec = {o: np.zeros(n, bool) for o in ev.OUTCOMES}
+    rec["success"][:successes] = True
+    rec[outcome][successes:] = True
+    rec["length"] = np.arange(n) + length
+    for k in ("return", "max_force_rate", "max_torque_rate", "final_lateral_error",
+              "final_orientation_error", "final_depth", "hole_x", "hole_y", "hole_z", "hole_tilt_deg",
+              "sum/reward/R_g"):
+        rec[k] = np.ones(n, np.float32)
+    return rec
+
+
+def _fake_results():
+    results = []
+    for label, rate in (("DDPG", 0.5), ("MADDPG", 0.75), ("DE-MADDPG", 1.0)):
+        for task in ("round", "square"):
+            for e in (1, 2, 3, 4):
+                rec = _fake_records(4, int(4 * rate))
+                results.append({"label": label, "task": task, "experiment": e, "run": f"runs/{label}",
+                                "summary": ev.summarize(rec, 0.1), "_rec": rec})
+    return results
+
+
+def test_summarize_numbers():
+    rec = _fake_records(4, 3, length=50, outcome="out_of_workspace")
+    s = ev.summarize(rec, 0.1)
+    assert s["success_rate"] == 0.75 and s["successes"] == 3
+    assert s["time_per_assembly_s"] == pytest.approx(5.1)  # steps 50, 51, 52 x 0.1 s
+    assert s["time_std_s"] == pytest.approx(np.std([5.0, 5.1, 5.2], ddof=1))
+    assert s["out_of_workspace_rate"] == 0.25 and s["collision_rate"] == 0.0
+    assert s["failures"]["out_of_workspace"] == 1
+
+
+def test_table4_layout_matches_paper():
+    header, rows = ev.table4(_fake_results(), experiment=1)
+    groups, cols = header
+    assert groups[0] == "Assembly algorithm"
+    assert groups[1:] == ["Circular shaft-hole assembly"] * 3 + ["Square shaft-hole assembly"] * 3
+    assert cols[1:] == ["Time per assembly(s)", "Standard deviation", "Success rate%"] * 2
+    assert [r[0] for r in rows] == ["DDPG", "MADDPG", "DE-MADDPG"]
+    assert rows[2][3] == "100.0" and rows[0][6] == "50.0"
+    text = ev.text_table(header, rows)
+    assert "Circular shaft-hole assembly" in text and "DE-MADDPG" in text
+
+
+def test_table6_layout_matches_paper():
+    header, rows = ev.table6(_fake_results(), task="square")
+    groups, cols = header
+    assert groups == ["Experiment", "DDPG", "DDPG", "MADDPG", "MADDPG", "DE-MADDPG", "DE-MADDPG"]
+    assert cols[1:] == ["Time per assembly(s)", "Success rate%"] * 3
+    assert [r[0] for r in rows] == ["Experiment 1", "Experiment 2", "Experiment 3", "Experiment 4"]
+    assert rows[3][6] == "100.0"
+    md = ev.markdown_table(header, rows)
+    assert md.splitlines()[0].startswith("| Experiment |") and "| Experiment 4 |" in md
+
+
+def test_write_outputs(tmp_path):
+    results = _fake_results()
+    trials = []
+    for r in results:
+        rec = r.pop("_rec")
+        trials += ev.trial_rows(r, rec, 0.1)
+    paths = ev.write_outputs(str(tmp_path), results, trials, {"command": "test"}, [1, 2, 3, 4])
+    data = json.load(open(paths["eval.json"]))
+    assert data["command"] == "test" and len(data["results"]) == 24
+    md = open(paths["eval.md"]).read()
+    assert "Table 4 layout" in md and "Table 6 layout" in md and "failure reasons" in md
+    rows = list(csv.DictReader(open(paths["trials.csv"])))
+    assert len(rows) == 24 * 4
+    assert {r["outcome"] for r in rows} == {"success", "collision"}
+
+
+# ----------------------------------------------------------------------------------- checkpoints
+
+@pytest.fixture(scope="module")
+def tiny_run(tmp_path_factory):
+    """A real train.py-style run directory: config.json + an orbax checkpoint of an untrained learner."""
+    from mjx_assembly.checkpointing import Checkpointer
+    from mjx_assembly.training import build_env, make_train, preset, seed_key
+
+    run_dir = str(tmp_path_factory.mktemp("run") / "dmddpg_tiny")
+    config = preset("cpu", num_envs=2, replay_capacity=64, warmup_steps=2, hidden_width=16,
+                    steps_per_chunk=2, max_episode_steps=20)
+    env = build_env(config)
+    init, _ = make_train(config, env)
+    state = jax.jit(init)(seed_key(config))
+    config_json = {"preset": "cpu", "config": config.to_dict()}
+    os.makedirs(run_dir)
+    json.dump(config_json, open(os.path.join(run_dir, "config.json"), "w"))
+    ckpt = Checkpointer(os.path.join(run_dir, "checkpoints"), every=1, keep=1)
+    ckpt.save(1, state, config_json, {"chunk": 1, "wall_time": 0.0}, force=True)
+    ckpt.close()
+    return run_dir, state, env
+
+
+def test_load_run_restores_the_actor(tiny_run):
+    run_dir, state, env = tiny_run
+    run = ev.load_run(run_dir)
+    assert run.label == "DE-MADDPG" and run.step == 1 and run.num_seeds == 1
+    for a, b in zip(jax.tree.leaves(run.actor_params), jax.tree.leaves(state.actor.params)):
+        np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
+    # Deterministic: the policy is the actor's output, no exploration noise.
+    obs = jax.random.normal(jax.random.PRNGKey(1), (env.obs_size,))
+    fake_state = type("S", (), {"obs": obs})()
+    action = run.policy()(fake_state)
+    np.testing.assert_allclose(action, run.model.policy(state.actor.params, obs), rtol=1e-6)
+    np.testing.assert_array_equal(action, run.policy()(fake_state))
+
+
+def test_eval_cli_on_checkpoint(tiny_run, tmp_path, capsys):
+    run_dir, _, _ = tiny_run
+    out = tmp_path / "eval"
+    code = _eval_py().main(["--checkpoint", run_dir, "--trials", "2", "--out", str(out),
+                            "--chunk-steps", "10"])
+    assert code == 0
+    printed = capsys.readouterr().out
+    assert "Table 4 layout" in printed and "DE-MADDPG" in printed
+    data = json.load(open(out / "eval.json"))
+    (result,) = data["results"]
+    assert result["run"] == run_dir and result["checkpoint_step"] == 1
+    assert result["train_config"]["algo"] == "dmddpg"
+    assert result["env_config"]["max_episode_steps"] == 20
+    assert result["summary"]["trials"] == 2
+    assert len(list(csv.DictReader(open(out / "trials.csv")))) == 2
+
+
+def _one_line_error(capsys, argv):
+    with pytest.raises(SystemExit) as e:
+        code = _eval_py().main(argv)
+        raise SystemExit(code)
+    err = capsys.readouterr().err.strip()
+    assert e.value.code == 2, err
+    assert err.startswith("eval.py: error:") and "\n" not in err and "Traceback" not in err
+    return err
+
+
+def test_bad_checkpoints_exit_2_one_line(tiny_run, tmp_path, capsys):
+    import shutil
+
+    run_dir, _, _ = tiny_run
+    assert "no such run directory" in _one_line_error(capsys, ["--checkpoint", str(tmp_path / "nope")])
+    empty = tmp_path / "empty"
+    empty.mkdir()
+    assert "no config.json" in _one_line_error(capsys, ["--checkpoint", str(empty)])
+    # A config that no longer matches what was saved (hidden width changed): incompatible.
+    edited = tmp_path / "edited"
+    shutil.copytree(run_dir, edited)
+    data = json.load(open(edited / "config.json"))
+    data["config"]["hidden_width"] = 32
+    json.dump(data, open(edited / "config.json", "w"))
+    assert "does not match" in _one_line_error(capsys, ["--checkpoint", str(edited), "--trials", "1"])
+    no_ckpt = tmp_path / "no_ckpt"
+    no_ckpt.mkdir()
+    shutil.copy(edited / "config.json", no_ckpt / "config.json")
+    assert "no checkpoints/" in _one_line_error(capsys, ["--checkpoint", str(no_ckpt)])
+    assert "no step 7" in _one_line_error(capsys, ["--checkpoint", run_dir, "--step", "7"])
+
+
+def test_bad_options_exit_2(capsys):
+    assert "--trials" in _one_line_error(capsys, ["--trials", "0"])
+    assert "--experiment" in _one_line_error(capsys, ["--experiment", "5"])
+    assert "needs --checkpoint" in _one_line_error(capsys, ["--policy", "checkpoint"])
+    assert ".gif or .mp4" in _one_line_error(capsys, ["--video", "out.avi"])
+
+
+def test_eval_env_config_follows_the_experiments():
+    base = EnvConfig(start_noise=0.1, hole_tilt_range=0.2, obs_joint_angles=True)
+    c3 = ev.eval_env_config(base, 3)
+    assert c3.hole_tilt == pytest.approx(math.radians(45)) and c3.hole_pos_range == (0.0, 0.0)
+    assert c3.start_noise == 0.0 and c3.hole_tilt_range == 0.0  # the paper's test conditions
+    assert c3.obs_joint_angles  # what the policy observes stays as trained
+    assert ev.eval_env_config(base, 2, paper_conditions=False).start_noise == 0.1

@@ -1,0 +1,108 @@
+"""Reward-curve plots on synthetic metrics.jsonl files (train.py's keys, one and several seeds)."""
+
+import json
+import os
+
+import numpy as np
+import pytest
+
+from mjx_assembly import plots
+
+
+@pytest.fixture(scope="module")
+def run_dirs(tmp_path_factory):
+    root = tmp_path_factory.mktemp("runs")
+    return [
+        plots.synthetic_run(str(root / "dmddpg_sq"), "dmddpg", "square", num_seeds=3, chunks=12),
+        plots.synthetic_run(str(root / "ddpg_sq"), "ddpg", "square", num_seeds=1, chunks=12, seed=1),
+        plots.synthetic_run(str(root / "maddpg_rd"), "maddpg", "round", num_seeds=2, chunks=8, seed=2),
+    ]
+
+
+def test_load_run_shapes_and_nulls(run_dirs):
+    run = plots.load_run(run_dirs[0])
+    assert run.label == "DMDDPG" and run.task == "square" and run.num_seeds == 3
+    assert run.metrics["episodes"].shape == (3, 12)
+    # train.py writes null losses before the first update: they load as NaN, not as 0.
+    assert np.isnan(run.metrics["loss/actor"][:, 0]).all()
+    assert np.isfinite(run.metrics["loss/actor"][:, 1:]).all()
+    single = plots.load_run(run_dirs[1])
+    assert single.num_seeds == 1 and single.metrics["success_rate"].shape == (1, 12)
+
+
+def test_label_falls_back_to_dir_name(tmp_path):
+    path = plots.synthetic_run(str(tmp_path / "my_variant"), chunks=3)
+    os.remove(os.path.join(path, "config.json"))
+    run = plots.load_run(path)
+    assert run.label == "my_variant" and run.task is None
+
+
+def test_aggregate_mean_and_std_over_seeds():
+    x = np.array([0.0, 10.0, 20.0])
+    curves = [(x, np.array([0.0, 1.0, 2.0])), (x, np.array([2.0, 3.0, 4.0]))]
+    grid, mean, std = plots.aggregate(curves, points=3)
+    np.testing.assert_allclose(grid, x)
+    np.testing.assert_allclose(mean, [1.0, 2.0, 3.0])
+    np.testing.assert_allclose(std, [1.0, 1.0, 1.0])
+    # A seed that stopped early only counts where it has data.
+    short = (np.array([0.0, 10.0]), np.array([0.0, 0.0]))
+    grid, mean, _ = plots.aggregate([curves[1], short], points=3)
+    np.testing.assert_allclose(mean, [1.0, 1.5, 4.0])
+
+
+def test_seeds_from_separate_dirs_pool(run_dirs, tmp_path):
+    extra = plots.synthetic_run(str(tmp_path / "dmddpg_seed9"), "dmddpg", "square", chunks=12, seed=9)
+    runs = plots.load_runs([run_dirs[0], extra])
+    groups = plots.group_runs(runs)
+    assert list(groups) == [("square", "DMDDPG")]
+    assert len(plots.seed_curves(groups[("square", "DMDDPG")], "cumulative_average_return")) == 4
+
+
+def test_figures_have_paper_layout(run_dirs):
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    runs = plots.load_runs(run_dirs)
+    fig = plots.fig_cumulative_reward(runs)
+    axes = fig.axes
+    # One panel per task, circular first (A) and square (B), x = episodes, one line per algorithm.
+    assert [a.get_title() for a in axes] == ["(A) Circular shaft-hole", "(B) Square shaft-hole"]
+    assert all(a.get_xlabel() == "Episodes" for a in axes)
+    legend = [t.get_text() for t in axes[1].get_legend().get_texts()]
+    assert legend == ["DMDDPG (3 seeds)", "DDPG"]
+    # Spread across seeds is shaded (fill_between -> a PolyCollection) for the 3-seed run only.
+    assert len(axes[1].collections) == 1
+    terms = plots.fig_reward_terms(runs)
+    titles = {a.get_title() for a in terms.axes}
+    assert {"R_g", "R_F", "R_theta", "R_1", "R_2"} <= titles
+    rates = plots.fig_success_collision(runs)
+    # Rows: success rate then collision rate; columns: the two tasks (axes are row-major).
+    assert [a.get_ylabel() for a in rates.axes] == ["Success rate"] * 2 + ["Collision rate"] * 2
+    plt.close("all")
+
+
+def test_cli_writes_pngs(run_dirs, tmp_path, capsys):
+    out = tmp_path / "png"
+    assert plots.main([*run_dirs, "--out", str(out), "--smooth", "2"]) == 0
+    names = sorted(os.listdir(out))
+    assert names == sorted(f"{n}.png" for n in plots.FIGURES)
+    for n in names:
+        with open(out / n, "rb") as f:
+            assert f.read(8) == b"\x89PNG\r\n\x1a\n"
+
+
+def test_cli_bad_dir_is_one_line_exit_2(tmp_path, capsys):
+    with pytest.raises(SystemExit) as e:
+        plots.main([str(tmp_path / "missing")])
+    assert e.value.code == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("plots: error:") and "\n" not in err
+
+
+def test_bad_json_line(tmp_path):
+    path = plots.synthetic_run(str(tmp_path / "r"), chunks=2)
+    with open(os.path.join(path, "metrics.jsonl"), "a") as f:
+        f.write("{not json\n")
+    with pytest.raises(plots.PlotError, match="line 3"):
+        plots.load_run(path)

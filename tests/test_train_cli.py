@@ -1,0 +1,157 @@
+"""train.py end to end: bad flags, a smoke run on the real env, stop + resume = straight run."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+
+import jax
+import numpy as np
+import pytest
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+# Small everything; kinematic backend unless a test says otherwise.
+TINY = ["--backend", "kinematic", "--num-envs", "2", "--steps-per-chunk", "8", "--warmup-steps", "8",
+        "--replay-capacity", "200", "--hidden-width", "16", "--batch-size", "8",
+        "--updates-per-step", "1", "--total-episodes", "100000", "--checkpoint-every", "2",
+        "--no-progress", "--no-tensorboard"]
+
+
+@pytest.fixture(scope="module")
+def jax_cache(tmp_path_factory):
+    """A persistent compilation cache shared by the subprocesses: identical programs compile once."""
+    return str(tmp_path_factory.mktemp("jax_cache"))
+
+
+def _run(args, cache=None, timeout=600):
+    env = dict(os.environ)
+    if cache:
+        env.update(JAX_COMPILATION_CACHE_DIR=cache, JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS="0",
+                   JAX_PERSISTENT_CACHE_MIN_ENTRY_SIZE_BYTES="0")
+    return subprocess.run([sys.executable, os.path.join(ROOT, "train.py"), *args], cwd=ROOT, env=env,
+                          capture_output=True, text=True, timeout=timeout)
+
+
+def _error_lines(stderr: str) -> list[str]:
+    # mujoco prints optional-backend notices ("Failed to import warp") on import; not ours.
+    return [l for l in stderr.splitlines() if l.strip() and "warp" not in l]
+
+
+@pytest.mark.parametrize("args, name", [
+    (["--algo", "ppo"], "--algo"),
+    (["--num-envs", "0"], "--num-envs"),
+    (["--num-envs", "many"], "--num-envs"),
+    (["--tau", "2"], "--tau"),
+    (["--experiment", "7"], "--experiment"),
+    (["--env", "no_such_field=1"], "--env"),
+    (["--frobnicate"], "--frobnicate"),
+    (["--resume"], "--resume"),
+])
+def test_bad_flag_exits_2_with_one_line(args, name, capsys):
+    """In-process (a subprocess per case costs seconds of imports); the exit code is SystemExit's."""
+    sys.path.insert(0, ROOT)
+    import train
+
+    with pytest.raises(SystemExit) as exit_info:
+        train.resolve(args)
+    assert exit_info.value.code == 2
+    captured = capsys.readouterr()
+    lines = _error_lines(captured.err)
+    assert len(lines) == 1 and name in lines[0], captured.err
+    assert "compiled" not in captured.out
+
+
+def test_bad_flag_process_exit_code_and_help():
+    proc = _run(["--num-envs", "0"], timeout=300)
+    assert proc.returncode == 2, proc.stderr
+    lines = _error_lines(proc.stderr)
+    assert len(lines) == 1 and "--num-envs" in lines[0], proc.stderr
+    assert "compiled" not in proc.stdout
+    sys.path.insert(0, ROOT)
+    import train
+
+    text = train.build_parser().format_help()
+    for flag in ("--algo", "--task", "--num-envs", "--total-episodes", "--seed", "--num-seeds", "--out",
+                 "--resume", "--preset", "--experiment"):
+        assert flag in text
+
+
+def _restore(run_dir, step):
+    from mjx_assembly.checkpointing import Checkpointer
+    from mjx_assembly.training import TrainConfig, build_env, make_train, seed_key
+
+    with open(os.path.join(run_dir, "config.json")) as f:
+        config = TrainConfig.from_dict(json.load(f)["config"])
+    init, _ = make_train(config, build_env(config))
+    ckpt = Checkpointer(os.path.join(run_dir, "checkpoints"), 1, 10)
+    state, _, meta = ckpt.restore(jax.eval_shape(init, seed_key(config)), step)
+    ckpt.close()
+    return state, meta
+
+
+def test_stop_and_resume_matches_straight_run(tmp_path, jax_cache):
+    straight, split = str(tmp_path / "straight"), str(tmp_path / "split")
+    common = TINY + ["--algo", "maddpg", "--seed", "3"]
+    for args in (["--out", straight, "--max-chunks", "4"], ["--out", split, "--max-chunks", "2"]):
+        proc = _run(common + args, jax_cache)
+        assert proc.returncode == 0, proc.stderr[-3000:]
+    proc = _run(["--out", split, "--resume", "--max-chunks", "4", "--no-progress", "--no-tensorboard"],
+                jax_cache)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    assert "resuming" in proc.stdout
+
+    a, _ = _restore(straight, 4)
+    b, _ = _restore(split, 4)
+    jax.tree.map(lambda x, y: np.testing.assert_array_equal(np.asarray(x), np.asarray(y)), a, b)
+    assert int(a.counters.chunks) == 4
+
+    def rows(d):
+        with open(os.path.join(d, "metrics.jsonl")) as f:
+            return [{k: v for k, v in json.loads(l).items() if k not in ("wall_time", "env_steps_per_sec")}
+                    for l in f]
+
+    assert [r["chunk"] for r in rows(split)] == [1, 2, 3, 4]
+    assert rows(split) == rows(straight)
+
+
+def test_resume_after_kill_drops_rows_past_the_checkpoint(tmp_path, jax_cache):
+    """A run killed after chunk 3 (checkpoint at 2) resumes from 2 without duplicate rows."""
+    out = str(tmp_path / "run")
+    proc = _run(TINY + ["--algo", "maddpg", "--seed", "3", "--out", out, "--max-chunks", "2"], jax_cache)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    with open(os.path.join(out, "metrics.jsonl")) as f:
+        last = json.loads(f.readlines()[-1])
+    with open(os.path.join(out, "metrics.jsonl"), "a") as f:  # a chunk that was never checkpointed
+        f.write(json.dumps({**last, "chunk": 3}) + "\n")
+    proc = _run(["--out", out, "--resume", "--max-chunks", "3", "--no-progress", "--no-tensorboard"],
+                jax_cache)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    with open(os.path.join(out, "metrics.jsonl")) as f:
+        chunks = [json.loads(l)["chunk"] for l in f]
+    assert chunks == [1, 2, 3]
+
+
+@pytest.mark.slow
+def test_smoke_real_env_writes_checkpoints_and_metrics(tmp_path):
+    """The real contact-physics env (backend mjx), 2 envs, 3 chunks. Slow: compiling the MJX step
+    inside the chunk takes about two minutes on a 2-core CPU."""
+    from mjx_assembly.logging_utils import REQUIRED_KEYS
+
+    out = str(tmp_path / "mjx")
+    args = [a for a in TINY if a not in ("--backend", "kinematic")]
+    args[args.index("--steps-per-chunk") + 1] = "4"
+    proc = _run(args + ["--backend", "mjx", "--max-episode-steps", "10", "--out", out, "--max-chunks", "3",
+                        "--checkpoint-every", "1"])
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    assert os.path.exists(os.path.join(out, "config.json"))
+    assert sorted(os.listdir(os.path.join(out, "checkpoints")))[-1] == "3"
+    with open(os.path.join(out, "metrics.jsonl")) as f:
+        rows = [json.loads(l) for l in f]
+    assert [r["chunk"] for r in rows] == [1, 2, 3]
+    for key in REQUIRED_KEYS:
+        assert key in rows[-1], key
+    assert any(k.startswith("reward/") for k in rows[-1])
+    assert rows[-1]["env_steps"] == 3 * 4 * 2
+    assert rows[-1]["loss/critic_global"] is not None  # learning started after the 4-step warm-up

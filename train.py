@@ -1,0 +1,262 @@
+"""Train DMDDPG, MADDPG or DDPG on the shaft-hole assembly task.
+
+    python train.py                                   # GPU: DMDDPG, square hole, paper preset
+                                                      # no GPU: a small CPU preset (minutes)
+    python train.py --algo maddpg --task round --num-seeds 3 --out runs/maddpg_round
+    python train.py --out runs/maddpg_round --resume  # continue a stopped run exactly
+
+Writes RUN_DIR/config.json, RUN_DIR/metrics.jsonl (one row per chunk), RUN_DIR/checkpoints/ and,
+if tensorboardX is installed, RUN_DIR/tensorboard/.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import time
+
+# Flag name → (TrainConfig field, type, help). Defaults come from the preset, so every flag
+# defaults to "not given" and only given flags override the preset.
+CONFIG_FLAGS: dict[str, tuple[str, type, str]] = {
+    "--algo": ("algo", str, "dmddpg (Sec 3.3), maddpg (Sec 2.1) or ddpg (single agent, Sec 4.3.1)"),
+    "--task": ("task", str, "square or round hole (Sec 4.2.2)"),
+    "--backend": ("backend", str, "mjx (contact physics) or kinematic (fast toy, no contact)"),
+    "--experiment": ("experiment", int, "hole-pose randomization of Sec 5.3: 1 fixed, 2 position "
+                     "varied (±0.1 m), 3 tilted 45°, 4 both"),
+    "--num-envs": ("num_envs", int, "parallel envs"),
+    "--total-episodes": ("total_episodes", int, "stop after this many finished episodes (paper: 15000)"),
+    "--seed": ("seed", int, "PRNG seed"),
+    "--num-seeds": ("num_seeds", int, "independent learners trained side by side (vmap) for spread"),
+    "--max-episode-steps": ("max_episode_steps", int, "env step limit per episode"),
+    "--batch-size": ("batch_size", int, "transitions per gradient update (paper: 64)"),
+    "--updates-per-step": ("updates_per_step", int, "gradient updates per vector env step"),
+    "--hidden-width": ("hidden_width", int, "width of the hidden layers of every network"),
+    "--actor-lr": ("actor_lr", float, "actor learning rate (paper: 1e-4)"),
+    "--critic-lr": ("critic_lr", float, "critic learning rate (paper: 1e-3)"),
+    "--gamma": ("gamma", float, "discount (paper: 0.99)"),
+    "--tau": ("tau", float, "soft target update rate (paper: 0.01)"),
+    "--exploration-noise": ("exploration_noise", float, "std of the exploration noise, action units"),
+    "--noise-type": ("noise_type", str, "gaussian or ou (Ornstein-Uhlenbeck)"),
+    "--warmup-steps": ("warmup_steps", int, "random-action transitions before learning starts"),
+    "--replay-capacity": ("replay_capacity", int, "transitions held by the replay buffer"),
+    "--twin-critics": ("twin_critics", bool, "TD3 twin critics: 0 or 1"),
+    "--target-noise": ("target_noise", float, "TD3 target policy smoothing std (0: off)"),
+    "--policy-delay": ("policy_delay", int, "TD3 delayed actor: actor update every N critic updates"),
+    "--n-step": ("n_step", int, "n-step returns (1: off)"),
+    "--steps-per-chunk": ("steps_per_chunk", int, "vector env steps per jitted chunk (one log row)"),
+    "--checkpoint-every": ("checkpoint_every", int, "save a checkpoint every N chunks"),
+    "--keep-checkpoints": ("keep_checkpoints", int, "number of newest checkpoints kept"),
+}
+# Flags that may change when resuming (they do not change what one chunk computes).
+RESUMABLE = {"total_episodes", "checkpoint_every", "keep_checkpoints"}
+
+
+class OneLineParser(argparse.ArgumentParser):
+    """argparse with a single-line error message (exit code 2) instead of usage + error."""
+
+    def error(self, message: str):  # noqa: D401 - argparse API
+        sys.stderr.write(f"train.py: error: {message}\n")
+        raise SystemExit(2)
+
+
+def _bool(text: str) -> bool:
+    if text.lower() in ("1", "true", "yes", "on"):
+        return True
+    if text.lower() in ("0", "false", "no", "off"):
+        return False
+    raise argparse.ArgumentTypeError(f"expected 0 or 1, got {text!r}")
+
+
+def build_parser() -> OneLineParser:
+    from mjx_assembly.training import PRESETS_DOC
+
+    p = OneLineParser(prog="train.py", description=__doc__,
+                      formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--preset", choices=tuple(PRESETS_DOC), default=None,
+                   help="; ".join(f"{k}: {v}" for k, v in PRESETS_DOC.items())
+                   + " Default: paper with a GPU, cpu without one.")
+    choices = {"--algo": ("dmddpg", "maddpg", "ddpg"), "--task": ("square", "round"),
+               "--backend": ("mjx", "kinematic"), "--experiment": (1, 2, 3, 4),
+               "--noise-type": ("gaussian", "ou")}
+    for flag, (field, typ, text) in CONFIG_FLAGS.items():
+        p.add_argument(flag, dest=field, type=_bool if typ is bool else typ, default=None,
+                       choices=choices.get(flag), help=text + " (default: from the preset)")
+    p.add_argument("--env", action="append", default=[], metavar="FIELD=VALUE",
+                   help="override any EnvConfig field, e.g. --env shaping_potential=1.0 "
+                        "--env start_noise=0.05 (repeatable; values parsed as JSON, else text)")
+    p.add_argument("--out", default=None,
+                   help="run directory (default: runs/<algo>_<task>_seed<seed>_<date-time>)")
+    p.add_argument("--resume", action="store_true",
+                   help="continue the run in --out from its latest checkpoint, with its stored config")
+    p.add_argument("--max-chunks", type=int, default=None,
+                   help="stop after this many chunks in total (resumable sessions; tests)")
+    p.add_argument("--no-tensorboard", action="store_true", help="do not write TensorBoard events")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    return p
+
+
+def _parse_env_overrides(parser: OneLineParser, items: list[str]) -> tuple[tuple[str, object], ...]:
+    out = []
+    for item in items:
+        if "=" not in item:
+            parser.error(f"--env expects FIELD=VALUE, got {item!r}")
+        key, text = item.split("=", 1)
+        try:
+            value = json.loads(text)
+        except json.JSONDecodeError:
+            value = text
+        out.append((key.strip(), tuple(value) if isinstance(value, list) else value))
+    return tuple(out)
+
+
+def _name_flag(message: str, given: dict) -> str:
+    """Point a config error at the flag that sets the field it names."""
+    flags = [flag for flag, (field, _, _) in CONFIG_FLAGS.items() if message.startswith(field + " ")]
+    env_fields = [k for k, _ in given.get("env_overrides", ())]
+    if not flags and (message.startswith("env override")
+                      or any(message.startswith(k + " ") for k in env_fields)):
+        flags = ["--env"]
+    return f"{flags[0]}: {message}" if flags else message
+
+
+def _has_gpu() -> bool:
+    import jax
+
+    return jax.default_backend() in ("gpu", "cuda", "rocm")
+
+
+def resolve(argv: list[str] | None = None):
+    """Parse and validate everything (no compilation): (args, config, preset name, run dir)."""
+    from mjx_assembly.config import ConfigError
+    from mjx_assembly.training import TrainConfig, preset
+
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    given = {field: getattr(args, field) for _, (field, _, _) in CONFIG_FLAGS.items()
+             if getattr(args, field) is not None}
+    if args.env:
+        given["env_overrides"] = _parse_env_overrides(parser, args.env)
+    if args.max_chunks is not None and args.max_chunks < 1:
+        parser.error(f"--max-chunks must be >= 1, got {args.max_chunks}")
+
+    if args.resume:
+        if args.out is None:
+            parser.error("--resume needs --out RUN_DIR")
+        path = os.path.join(args.out, "config.json")
+        if not os.path.exists(path):
+            parser.error(f"--resume: no {path}")
+        with open(path) as f:
+            stored = json.load(f)
+        fixed = sorted(set(given) - RESUMABLE)
+        if fixed:
+            parser.error(f"--resume continues the stored config; these flags cannot change: "
+                         + ", ".join(fixed))
+        try:
+            config = TrainConfig.from_dict(stored["config"]).replace(**given)
+        except (ConfigError, TypeError) as e:
+            parser.error(_name_flag(str(e), given))
+        return args, config, stored.get("preset", "?"), args.out
+
+    try:  # validate against the paper preset first, so errors come before any device probing
+        preset("paper", **given)
+    except (ConfigError, TypeError) as e:  # TypeError: a value of the wrong type reached a check
+        parser.error(_name_flag(str(e), given))
+    name = args.preset
+    if name is None:
+        name = "paper" if _has_gpu() else "cpu"
+    try:
+        config = preset(name, **given)
+    except (ConfigError, TypeError) as e:
+        parser.error(_name_flag(str(e), given))
+    if args.preset is None and name == "cpu":
+        print("train.py: no GPU found: running the small 'cpu' preset instead (kinematic toy env, "
+              "a few minutes). The full run, on a GPU machine:\n    python train.py --preset paper"
+              + "".join(f" {a}" for a in (argv if argv is not None else sys.argv[1:])), flush=True)
+    out = args.out or os.path.join(
+        "runs", f"{config.algo}_{config.task}_seed{config.seed}_{time.strftime('%Y%m%d-%H%M%S')}")
+    if os.path.isdir(os.path.join(out, "checkpoints")) and os.listdir(os.path.join(out, "checkpoints")):
+        parser.error(f"--out {out} already holds checkpoints: pass --resume, or another --out")
+    return args, config, name, out
+
+
+def main(argv: list[str] | None = None) -> int:
+    args, config, preset_name, out = resolve(argv)
+
+    import jax
+
+    from mjx_assembly.checkpointing import Checkpointer
+    from mjx_assembly.logging_utils import MetricsWriter, Progress, summary
+    from mjx_assembly.training import build_env, chunk_row, make_train, seed_key
+
+    os.makedirs(out, exist_ok=True)
+    env = build_env(config)
+    init, run_chunk = make_train(config, env)
+    key = seed_key(config)
+    ckpt = Checkpointer(os.path.join(out, "checkpoints"), config.checkpoint_every, config.keep_checkpoints)
+    config_json = {"preset": preset_name, "config": config.to_dict()}
+
+    t_compile = time.time()
+    if args.resume:
+        state, _, meta = ckpt.restore(jax.eval_shape(init, key))
+        chunk, wall_offset = int(meta["chunk"]), float(meta["wall_time"])
+        print(f"train.py: resuming {out} from chunk {chunk}", flush=True)
+    else:
+        state = jax.jit(init)(key)
+        chunk, wall_offset = 0, 0.0
+    with open(os.path.join(out, "config.json"), "w") as f:
+        json.dump(config_json, f, indent=2)
+    compiled = jax.jit(run_chunk).lower(state).compile()
+    compile_s = time.time() - t_compile
+    print(f"train.py: {config.algo} on {config.task} ({config.backend}), preset {preset_name}, "
+          f"{config.num_envs} envs x {config.num_seeds} seed(s); compiled in {compile_s:.1f} s; "
+          f"run dir {out}", flush=True)
+
+    writer = MetricsWriter(out, tensorboard=not args.no_tensorboard,
+                           resume_from_chunk=chunk if args.resume else None)
+    steps_per_chunk = config.steps_per_chunk * config.num_envs * config.num_seeds
+
+    def episodes_done(row) -> int:
+        e = row["episodes"]
+        return min(e) if isinstance(e, list) else e
+
+    row = None
+    done_episodes = int(jax.device_get(state.counters.episodes).min())
+    progress = Progress(config.total_episodes, initial=min(done_episodes, config.total_episodes),
+                        enabled=not args.no_progress)
+    start = time.time()
+    try:
+        while done_episodes < config.total_episodes and (args.max_chunks is None or chunk < args.max_chunks):
+            t0 = time.time()
+            state, metrics = compiled(state)
+            row = chunk_row(metrics)  # blocks until the chunk is done
+            dt = time.time() - t0
+            chunk += 1
+            row = {"chunk": chunk, "wall_time": wall_offset + time.time() - start,
+                   "env_steps_per_sec": steps_per_chunk / dt, **row}
+            writer.write(row)
+            progress.update(row)
+            done_episodes = episodes_done(row)
+            ckpt.save(chunk, state, config_json, {"chunk": chunk, "wall_time": row["wall_time"]})
+    finally:
+        progress.close()
+        if row is not None:
+            ckpt.save(chunk, state, config_json, {"chunk": chunk, "wall_time": row["wall_time"]},
+                      force=True)
+        ckpt.close()
+        writer.close()
+
+    from mjx_assembly.logging_utils import read_metrics
+
+    print(f"train.py: {summary(read_metrics(out))}", flush=True)
+    print(f"train.py: wrote {out}/config.json, {out}/metrics.jsonl, {out}/checkpoints/", flush=True)
+    if preset_name == "cpu" and not args.resume:
+        print("train.py: full paper run on a GPU: python train.py --preset paper "
+              f"--algo {config.algo} --task {config.task} --out runs/{config.algo}_{config.task}",
+              flush=True)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
