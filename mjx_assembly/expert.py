@@ -40,8 +40,9 @@ class ExpertConfig:
     align_angle: float = math.radians(0.2)
     """Orientation error below which the descent starts, rad."""
 
-    overshoot: float = 0.003
-    """How far past the success depth the descent aims, m (still 2 mm above the bottom)."""
+    overshoot: float = 0.001
+    """How far past the success depth the descent aims, m (4 mm above the bottom). With 3 mm, one
+    tilted round-hole trial in eight reached 97 mm and tripped the collision test."""
 
     damping: float = 1e-4
     """Damped-least-squares regularisation."""
