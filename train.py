@@ -45,6 +45,18 @@ CONFIG_FLAGS: dict[str, tuple[str, type, str]] = {
     "--target-noise": ("target_noise", float, "TD3 target policy smoothing std (0: off)"),
     "--policy-delay": ("policy_delay", int, "TD3 delayed actor: actor update every N critic updates"),
     "--n-step": ("n_step", int, "n-step returns (1: off)"),
+    "--expert-fraction": ("expert_fraction", float, "share of envs driven by the scripted expert "
+                          "(demonstrations in the replay; 0: off)"),
+    "--expert-noise": ("expert_noise", float, "std of the noise on the expert envs' actions"),
+    "--expert-align-position": ("expert_align_position", float, "the expert's lateral gate for "
+                                "its descent, m (default 0.0002)"),
+    "--expert-align-angle": ("expert_align_angle", float, "the expert's orientation gate for its "
+                             "descent, rad (default 0.2 deg)"),
+    "--bc-weight": ("bc_weight", float, "weight of behaviour cloning toward the expert's labels in "
+                    "the actor loss (0: off)"),
+    "--bc-anneal-steps": ("bc_anneal_steps", int, "anneal the BC weight to 0 over N updates (0: constant)"),
+    "--bc-q-filter": ("bc_q_filter", bool, "clone only where Q(S, a_expert) > Q(S, pi(o)): 0 or 1"),
+    "--bc-q-normalize": ("bc_q_normalize", bool, "TD3+BC: divide the actor's Q term by |Q|: 0 or 1"),
     "--steps-per-chunk": ("steps_per_chunk", int, "vector env steps per jitted chunk (one log row)"),
     "--checkpoint-every": ("checkpoint_every", int, "save a checkpoint every N chunks"),
     "--keep-checkpoints": ("keep_checkpoints", int, "number of newest checkpoints kept"),
@@ -93,6 +105,10 @@ def build_parser() -> OneLineParser:
     p.add_argument("--max-chunks", type=int, default=None,
                    help="stop after this many chunks in total (resumable sessions; tests)")
     p.add_argument("--no-tensorboard", action="store_true", help="do not write TensorBoard events")
+    p.add_argument("--devices", type=int, default=None, metavar="N",
+                   help="data-parallel over the first N devices: envs, replay and each update's batch "
+                        "split over them, parameters replicated (default: all devices; num-envs and "
+                        "batch-size must divide by N). A resumed run may use another N.")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     return p
 
@@ -181,37 +197,57 @@ def resolve(argv: list[str] | None = None):
     return args, config, name, out
 
 
+# --- devices (issue 5): mjx_assembly/distributed.py ---------------------------------------------
+
+def _check_devices(args, config) -> int:
+    """The device count of --devices (default all), or a one-line error and exit 2 (no compiling)."""
+    from mjx_assembly.distributed import DistributedError, check_devices
+
+    try:
+        return check_devices(args.devices, config.num_envs, config.batch_size)
+    except DistributedError as e:
+        build_parser().error(str(e))
+
+
 def main(argv: list[str] | None = None) -> int:
+    from mjx_assembly.distributed import maybe_initialize_distributed
+
+    maybe_initialize_distributed()  # multi-host job (env vars present) only; before any backend use
     args, config, preset_name, out = resolve(argv)
+    num_devices = _check_devices(args, config)
 
     import jax
 
     from mjx_assembly.checkpointing import Checkpointer
     from mjx_assembly.logging_utils import MetricsWriter, Progress, summary
-    from mjx_assembly.training import build_env, chunk_row, make_train, seed_key
+    from mjx_assembly.distributed import describe, make_mesh, make_sharded_train
+    from mjx_assembly.training import build_env, chunk_row, seed_key
 
     os.makedirs(out, exist_ok=True)
     env = build_env(config)
-    init, run_chunk = make_train(config, env)
+    dist = make_sharded_train(config, env, make_mesh(num_devices))  # jitted, with shardings
+    init, run_chunk = dist.init, dist.run_chunk
     key = seed_key(config)
     ckpt = Checkpointer(os.path.join(out, "checkpoints"), config.checkpoint_every, config.keep_checkpoints)
     config_json = {"preset": preset_name, "config": config.to_dict()}
 
     t_compile = time.time()
     if args.resume:
-        state, _, meta = ckpt.restore(jax.eval_shape(init, key))
+        state, _, meta = ckpt.restore(dist.abstract_state(key))  # onto this mesh
+        state = dist.place(state)
         chunk, wall_offset = int(meta["chunk"]), float(meta["wall_time"])
         print(f"train.py: resuming {out} from chunk {chunk}", flush=True)
     else:
-        state = jax.jit(init)(key)
+        state = init(key)
         chunk, wall_offset = 0, 0.0
     with open(os.path.join(out, "config.json"), "w") as f:
         json.dump(config_json, f, indent=2)
-    compiled = jax.jit(run_chunk).lower(state).compile()
+    compiled = run_chunk.lower(state).compile()
     compile_s = time.time() - t_compile
     print(f"train.py: {config.algo} on {config.task} ({config.backend}), preset {preset_name}, "
           f"{config.num_envs} envs x {config.num_seeds} seed(s); compiled in {compile_s:.1f} s; "
           f"run dir {out}", flush=True)
+    print(f"train.py: {describe(dist)}", flush=True)
 
     writer = MetricsWriter(out, tensorboard=not args.no_tensorboard,
                            resume_from_chunk=chunk if args.resume else None)

@@ -22,6 +22,17 @@ Choices the paper leaves open, taken here:
   soft-update after the actors (line 25).
 TD3's twin critics (min of two targets, both for global and local critics), target policy smoothing
 and a delayed actor, and n-step returns (in ``replay.sample``) are config fields, off in the paper preset.
+
+Expert guidance (not in the paper; off in the paper preset): with ``bc_weight > 0`` the actor loss
+gains a behaviour-cloning term  w(t) · mean_b m_b · ||π(o_b) − a*_b||²  where a*_b is the scripted
+expert's action stored with every transition (``Batch.expert_action``), w(t) anneals linearly to 0
+over ``bc_anneal_steps`` updates, and the optional Q-filter m_b = [Q(S_b, a*_b) > Q(S_b, π(o_b))]
+(Nair et al. 2018, "Overcoming exploration ... with demonstrations") keeps only the labels the
+global critic still rates above the policy's own action. Because the labels are computed on *every*
+stored state, including those the learner itself visited, this is DAgger-like (Ross et al. 2011):
+the teacher labels the student's state distribution, not only its own demonstrations. The expert
+reads the env's internal state (servo targets, hole pose); the actor still sees only its
+observation, so the trained policy runs without the expert at evaluation time.
 """
 
 from __future__ import annotations
@@ -118,6 +129,10 @@ class Model(NamedTuple):
     global_q: Callable[[Params, jax.Array, jax.Array], jax.Array]  # → [C, ...]
     local_q: Callable[[Params, jax.Array, jax.Array], jax.Array]   # (params, S, A) → [C, ..., A]
     actor_loss_terms: Callable[[Params, Params, Params, jax.Array], tuple[jax.Array, jax.Array]]
+    # (actor params, global critic params, obs, expert action) → (BC loss, share kept by the Q-filter)
+    bc_terms: Callable[[Params, Params, jax.Array, jax.Array], tuple[jax.Array, jax.Array]]
+    # (actor, global, local critic params, batch, update step) → (total actor loss, metrics)
+    actor_loss: Callable[[Params, Params, Params, Batch, jax.Array], tuple[jax.Array, dict]]
     update: Callable[[Nets, Batch, jax.Array, jax.Array], tuple[Nets, dict]]
     layout: AgentLayout
     use_local_critic: bool
@@ -188,6 +203,49 @@ def make_model(config: "TrainConfig", layout: AgentLayout, obs_size: int, action
         local_term = -jnp.mean(jnp.sum(local_q(l_params, obs, action)[0], axis=-1))
         return global_term, local_term
 
+    def bc_terms(actor_params, g_params, obs, expert_action):
+        """(mean_b m_b ||π(o_b) − a*_b||², mean_b m_b): behaviour cloning toward the expert's labels.
+
+        m_b is 1 everywhere without the Q-filter; with it, 1 where the (first) global critic rates the
+        expert's action above the policy's, Q(S, a*) > Q(S, π(o)). The mask carries no gradient."""
+        action = policy(actor_params, obs)
+        sq_err = jnp.sum((action - expert_action) ** 2, axis=-1)
+        if config.bc_q_filter:
+            q_expert = global_q(g_params, obs, expert_action)[0]
+            q_policy = global_q(g_params, obs, action)[0]
+            mask = jax.lax.stop_gradient((q_expert > q_policy).astype(sq_err.dtype))
+        else:
+            mask = jnp.ones_like(sq_err)
+        return jnp.mean(mask * sq_err), jnp.mean(mask)
+
+    def bc_weight_at(step):
+        """w(t): ``bc_weight``, annealed linearly to 0 over ``bc_anneal_steps`` updates (0: constant)."""
+        if config.bc_anneal_steps <= 0:
+            return jnp.asarray(config.bc_weight, jnp.float32)
+        frac = jnp.clip(1.0 - step.astype(jnp.float32) / config.bc_anneal_steps, 0.0, 1.0)
+        return config.bc_weight * frac
+
+    def actor_loss(actor_params, g_params, l_params, batch: Batch, step):
+        """Eq 16's critic paths (optionally normalized by their own scale) + the weighted BC term."""
+        g_term, l_term = actor_loss_terms(actor_params, g_params, l_params, batch.obs)
+        rl = g_term + config.local_critic_weight * l_term
+        metrics = {}
+        if config.bc_q_normalize:
+            # TD3+BC (Fujimoto & Gu 2021): divide the Q term by its own magnitude so that the BC
+            # weight means the same thing whatever the scale of the returns (which moves by 100x
+            # between the paper's reward and a shaped one).
+            scale = jax.lax.stop_gradient(jnp.abs(g_term) + config.local_critic_weight * jnp.abs(l_term))
+            rl = rl / jnp.maximum(scale, 1e-3)
+        loss = rl
+        if config.bc_weight > 0:
+            if batch.expert_action is None:
+                raise ValueError("bc_weight > 0 needs expert labels in the batch (Batch.expert_action)")
+            bc, kept = bc_terms(actor_params, g_params, batch.obs, batch.expert_action)
+            w = bc_weight_at(step)
+            loss = loss + w * bc
+            metrics = {"loss/bc": bc, "bc/weight": w, "bc/q_filter_kept": kept}
+        return loss, metrics
+
     def target_action(actor_target, obs, key):
         action = policy(actor_target, obs)
         if config.target_noise > 0:
@@ -234,28 +292,30 @@ def make_model(config: "TrainConfig", layout: AgentLayout, obs_size: int, action
 
         def actor_step(actor, gcrit, lcrit):
             def loss(p):
-                g_term, l_term = actor_loss_terms(p, gcrit.params, lcrit.params, batch.obs)
-                return g_term + config.local_critic_weight * l_term
+                return actor_loss(p, gcrit.params, lcrit.params, batch, step)
 
-            a_loss, a_grad = jax.value_and_grad(loss)(actor.params)
+            (a_loss, bc_metrics), a_grad = jax.value_and_grad(loss, has_aux=True)(actor.params)
             a_upd, a_opt = actor_opt.update(a_grad, actor.opt_state, actor.params)
             actor = actor._replace(params=optax.apply_updates(actor.params, a_upd), opt_state=a_opt)
             tau = config.tau
             actor = actor._replace(target_params=soft_update(actor.target_params, actor.params, tau))
             gcrit = gcrit._replace(target_params=soft_update(gcrit.target_params, gcrit.params, tau))
             lcrit = lcrit._replace(target_params=soft_update(lcrit.target_params, lcrit.params, tau))
-            return actor, gcrit, lcrit, a_loss
+            return actor, gcrit, lcrit, (a_loss, bc_metrics)
 
         if config.policy_delay > 1:
             def skip(actor, gcrit, lcrit):
-                return actor, gcrit, lcrit, jnp.zeros(())
-            actor, gcrit, lcrit, a_loss = jax.lax.cond(
+                shapes = jax.eval_shape(actor_step, actor, gcrit, lcrit)[3]
+                return actor, gcrit, lcrit, jax.tree.map(lambda x: jnp.zeros(x.shape, x.dtype), shapes)
+            actor, gcrit, lcrit, (a_loss, bc_metrics) = jax.lax.cond(
                 step % config.policy_delay == 0, actor_step, skip, actor, gcrit, lcrit)
         else:
-            actor, gcrit, lcrit, a_loss = actor_step(actor, gcrit, lcrit)
+            actor, gcrit, lcrit, (a_loss, bc_metrics) = actor_step(actor, gcrit, lcrit)
         metrics["loss/actor"] = a_loss
+        metrics.update(bc_metrics)
         return Nets(actor, gcrit, lcrit), metrics
 
     return Model(init=init, policy=policy, global_q=global_q, local_q=local_q,
-                 actor_loss_terms=actor_loss_terms, update=update, layout=layout,
+                 actor_loss_terms=actor_loss_terms, bc_terms=bc_terms, actor_loss=actor_loss,
+                 update=update, layout=layout,
                  use_local_critic=use_local)

@@ -86,9 +86,11 @@ def _strip_empty(tree: Any) -> Any:
 
 
 def _refill_empty(abstract: Any, restored: Any) -> Any:
-    leaves, treedef = jax.tree.flatten(abstract)
+    # None counts as a leaf on both sides: the state may hold None fields of its own (e.g. a
+    # Transition's optional expert_action), which come back as None too.
+    leaves, treedef = jax.tree.flatten(abstract, is_leaf=lambda x: x is None)
     got = jax.tree.leaves(restored, is_leaf=lambda x: x is None)
     if len(got) != len(leaves):
         raise ValueError("restored checkpoint does not match the learner state's structure")
-    return treedef.unflatten([jnp.zeros(a.shape, a.dtype) if a.size == 0 else r
+    return treedef.unflatten([jnp.zeros(a.shape, a.dtype) if a is not None and a.size == 0 else r
                               for a, r in zip(leaves, got)])

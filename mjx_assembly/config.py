@@ -62,8 +62,9 @@ class EnvConfig:
     """Append the six joint angles to the state (not in the paper; helps learning)."""
 
     obs_relative_pose: bool = False
-    """Append the tip pose expressed in the hole frame (position, and the hole z axis in the tip
-    frame) to the state (not in the paper)."""
+    """Append the tip pose relative to the hole (not in the paper): agent 1 gets the tip position in
+    the hole frame, in m and as tanh(x / 5 mm); agent 2 the rotation error vector in the hole frame,
+    in rad and as tanh(ω / 3°). The fine copies resolve the sub-millimetre scale of the task."""
 
     # --- rewards (Eq 21-30) ---
     success_reward: float = 100.0

@@ -32,6 +32,8 @@ from mjx_assembly.config import EnvConfig
 _RAMP_FRACTION = 1.0
 
 AGENT_ACTION_INDICES = ((0, 1, 2), (3, 4, 5))
+_FINE_POSITION = 0.005   # m
+_FINE_ANGLE = math.radians(3.0)
 
 
 @struct.dataclass
@@ -102,7 +104,8 @@ class AssemblyEnv:
         if self.config.obs_joint_angles:
             fields.append(("joint_angles", 6, -1))  # shared by both agents
         if self.config.obs_relative_pose:
-            fields += [("tip_in_hole", 3, 0), ("hole_axis_in_tip", 3, 1)]
+            fields += [("tip_in_hole", 3, 0), ("tip_in_hole_fine", 3, 0),
+                       ("rotation_error", 3, 1), ("rotation_error_fine", 3, 1)]
         layout, agents, start = {}, ([], []), 0
         for name, size, owner in fields:
             idx = np.arange(start, start + size)
@@ -120,7 +123,11 @@ class AssemblyEnv:
         if self.config.obs_joint_angles:
             parts.append(qpos)
         if self.config.obs_relative_pose:
-            parts += [geo.tip_in_hole, tip_rot.T @ hole_rot[:, 2]]
+            # The task is decided at 0.4 mm and 1°, far below the metre and radian scale of the
+            # other inputs: the *_fine copies saturate at a few mm / degrees to resolve them.
+            rot_err = hole_rot.T @ kinematics.rotation_error_vector(tip_rot, hole_rot)
+            parts += [geo.tip_in_hole, jnp.tanh(geo.tip_in_hole / _FINE_POSITION),
+                      rot_err, jnp.tanh(rot_err / _FINE_ANGLE)]
         return jnp.concatenate(parts).astype(jnp.float32)
 
     # ------------------------------------------------------------------ reset

@@ -80,4 +80,5 @@ def sample(state: ReplayState, key: jax.Array, batch_size: int, gamma: float,
         scale = scale * jnp.where(alive > 0, gamma, 1.0)
         alive = alive * (1 - d.done[t, env])
     return Batch(obs=obs, action=action, reward=reward, local_rewards=local, next_obs=next_obs,
-                 discount=scale * (1 - terminated))
+                 discount=scale * (1 - terminated),
+                 expert_action=None if d.expert_action is None else d.expert_action[t0, env])

@@ -33,7 +33,20 @@ PRESETS_DOC = {
     "gpu": "thousands of envs on one GPU: 4096 envs, batch 4096, 16 updates per vector step.",
     "cpu": "tiny: kinematic toy env near the paper's task (50-step episodes, shaping, joint angles "
            "observed, TD3 tricks), 16 envs, small nets; about a minute on a laptop CPU.",
+    "cpu_guided": "kinematic toy from the paper's start pose with expert guidance (a quarter of the "
+                  "envs run the scripted expert, behaviour cloning toward its labels on every "
+                  "state), joint angles observed, shaping, TD3 tricks; CPU-sized.",
+    "gpu_guided": "the guided levers on the mjx env at GPU scale: 4096 envs, batch 4096, a quarter "
+                  "of the envs run the expert, BC on every state, joint angles observed, shaping.",
 }
+
+# The levers the guided presets share (benchmarks/LEVERS_CPU.md measures each of them).
+_GUIDED = dict(
+    expert_fraction=0.25, expert_noise=0.0, bc_weight=10.0, bc_q_normalize=True,
+    twin_critics=True, target_noise=0.2, policy_delay=2, exploration_noise=0.1,
+    max_episode_steps=150,
+    env_overrides=(("shaping_potential", 1.0), ("obs_joint_angles", True)),
+)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -137,6 +150,42 @@ class TrainConfig:
     n_step: int = 1
     """Length of the n-step return sum (1: the paper's one-step targets)."""
 
+    # --- expert guidance (not in the paper; off in the paper preset) ---
+    expert_fraction: float = 0.0
+    """Share of the envs (the first round(f·num_envs)) that act with the scripted expert
+    (``expert.make_expert``) plus ``expert_noise`` instead of the actor, from the first step on, so
+    that the replay holds successful insertions that random exploration never finds (issue 6). Their
+    episodes count in ``total_episodes``; ``learner_*`` chunk metrics cover the other envs only."""
+
+    expert_noise: float = 0.0
+    """Std of the Gaussian noise on the expert envs' actions, in action units. The expert corrects
+    it in closed loop, but a 1 mm / 1° target tolerates little: see benchmarks/LEVERS_CPU.md."""
+
+    expert_align_position: float = 0.0002
+    """The expert starts its descent once the lateral error is below this, m (its default 0.2 mm).
+    A learner that clones it imprecisely hovers just outside a tight gate and never sees a descent
+    label; on the contact-free kinematic toy a gate inside the 1 mm success tolerance is enough."""
+
+    expert_align_angle: float = math.radians(0.2)
+    """The expert's orientation gate for the descent, rad (its default 0.2°)."""
+
+    bc_weight: float = 0.0
+    """Weight of the behaviour-cloning term mean ||π(o) − a*||² in the actor loss, a* the expert's
+    action stored with every transition (learner envs' too: DAgger-like labels on the learner's own
+    states). 0 disables it, and then no labels are computed or stored unless expert_fraction > 0."""
+
+    bc_anneal_steps: int = 0
+    """Anneal the BC weight linearly to 0 over this many gradient updates, handing the actor over to
+    the critics; 0 keeps it constant."""
+
+    bc_q_filter: bool = False
+    """Clone only where the global critic rates the expert's action above the actor's,
+    Q(S, a*) > Q(S, π(o)) (Nair et al. 2018), so the actor may outgrow a worse teacher."""
+
+    bc_q_normalize: bool = False
+    """Divide the critic terms of the actor loss by their own magnitude (TD3+BC, Fujimoto & Gu
+    2021), so that ``bc_weight`` is a ratio that does not depend on the scale of the returns."""
+
     # --- chunks and checkpoints ---
     steps_per_chunk: int = 100
     """Vector steps per chunk (one jitted lax.scan; the host logs between chunks)."""
@@ -182,6 +231,16 @@ class TrainConfig:
             fail(f"ou_theta must lie in [0, 1], got {self.ou_theta}")
         if self.noise_type not in ("gaussian", "ou"):
             fail(f"noise_type must be 'gaussian' or 'ou', got {self.noise_type!r}")
+        for name in ("expert_noise", "bc_weight"):
+            if getattr(self, name) < 0:
+                fail(f"{name} must be >= 0, got {getattr(self, name)}")
+        for name in ("expert_align_position", "expert_align_angle"):
+            if not getattr(self, name) > 0:
+                fail(f"{name} must be > 0, got {getattr(self, name)}")
+        if not 0.0 <= self.expert_fraction <= 1.0:
+            fail(f"expert_fraction must lie in [0, 1], got {self.expert_fraction}")
+        if not isinstance(self.bc_anneal_steps, int) or self.bc_anneal_steps < 0:
+            fail(f"bc_anneal_steps must be an integer >= 0, got {self.bc_anneal_steps!r}")
         if self.replay_slots < self.n_step + 1:
             fail("replay_capacity must hold more than n_step vector steps")
         self.env_config()  # validates the env fields (raises ConfigError naming the field)
@@ -191,6 +250,16 @@ class TrainConfig:
     def replay_slots(self) -> int:
         """Ring-buffer slots T: one per vector step."""
         return max(-(-self.replay_capacity // self.num_envs), 2)
+
+    @property
+    def uses_expert(self) -> bool:
+        """The scripted expert runs in this config (acting in some envs, or labelling for BC)."""
+        return self.expert_fraction > 0 or self.bc_weight > 0
+
+    @property
+    def num_expert_envs(self) -> int:
+        """Envs driven by the expert: the first round(expert_fraction · num_envs)."""
+        return int(round(self.expert_fraction * self.num_envs))
 
     @property
     def warmup_vector_steps(self) -> int:
@@ -226,7 +295,8 @@ class TrainConfig:
 
 
 def preset(name: str, **overrides) -> TrainConfig:
-    """A named preset with overrides: 'paper' (Table 3), 'gpu' (thousands of envs) or 'cpu' (tiny)."""
+    """A named preset with overrides: 'paper' (Table 3), 'gpu' (thousands of envs), 'cpu' (tiny), or
+    the expert-guided 'cpu_guided' / 'gpu_guided' (not the paper's method: see ``PRESETS_DOC``)."""
     if name == "paper":
         base = TrainConfig()
     elif name == "gpu":
@@ -246,6 +316,16 @@ def preset(name: str, **overrides) -> TrainConfig:
                            exploration_noise=0.2, steps_per_chunk=50, checkpoint_every=10,
                            twin_critics=True, target_noise=0.2, policy_delay=2,
                            env_overrides=(("shaping_potential", 1.0), ("obs_joint_angles", True)))
+    elif name == "cpu_guided":
+        # The paper's start pose and success test (1 mm / 1°), which no unguided learner here
+        # ever solved; 150-step episodes (the expert needs 64-93 steps).
+        base = TrainConfig(backend="kinematic", num_envs=16, hidden_width=128, total_episodes=1000,
+                           batch_size=256, updates_per_step=4, actor_lr=1e-3, replay_capacity=100_000,
+                           warmup_steps=1000, steps_per_chunk=50, checkpoint_every=10, **_GUIDED)
+    elif name == "gpu_guided":
+        base = TrainConfig(num_envs=4096, batch_size=4096, updates_per_step=16, actor_lr=1e-3,
+                           replay_capacity=4_000_000, warmup_steps=100_000, steps_per_chunk=50,
+                           total_episodes=200_000, **_GUIDED)
     else:
         raise ConfigError(f"preset must be one of {tuple(PRESETS_DOC)}, got {name!r}")
     return base.replace(**overrides) if overrides else base
@@ -265,9 +345,13 @@ def _outcome_keys(env_metrics: dict) -> list[str]:
     return [k for k in ("success", "collision", "out_of_workspace", "nan") if k in env_metrics]
 
 
-def make_train(config: TrainConfig, env) -> tuple[Callable[[jax.Array], LearnerState],
-                                                  Callable[[LearnerState], tuple[LearnerState, dict]]]:
+def make_train(config: TrainConfig, env, sample_fn: Callable = replay.sample
+               ) -> tuple[Callable[[jax.Array], LearnerState],
+                          Callable[[LearnerState], tuple[LearnerState, dict]]]:
     """Pure ``init(key)`` and ``run_chunk(state)`` for ``config`` on ``env`` (not jitted).
+
+    ``sample_fn`` has ``replay.sample``'s signature; the data-parallel trainer passes one that draws
+    each device's share of the batch from its own replay shard.
 
     With ``config.num_seeds > 1`` both are vmapped over a leading seed axis of the learner state
     and every chunk metric gets that axis too.
@@ -277,21 +361,34 @@ def make_train(config: TrainConfig, env) -> tuple[Callable[[jax.Array], LearnerS
     model = make_model(config, layout, obs_size, action_size)
     num_envs = config.num_envs
     warmup = config.warmup_vector_steps
+    # Static per-env roles: 1 for envs driven by the scripted expert, 0 for the learner's.
+    expert_env = jnp.asarray(np.arange(num_envs) < config.num_expert_envs, jnp.float32)
+    learner_env = 1.0 - expert_env
+    if config.uses_expert:
+        from mjx_assembly.expert import make_expert  # needs the real env (servo targets, hole pose)
 
-    def transition_of(obs, action, state) -> Transition:
+        from mjx_assembly.expert import ExpertConfig
+
+        expert_policy = jax.vmap(make_expert(env, ExpertConfig(
+            align_position=config.expert_align_position, align_angle=config.expert_align_angle)))
+    else:
+        expert_policy = None
+
+    def transition_of(obs, action, state, expert_action=None) -> Transition:
         info = state.info
         return Transition(obs=obs, action=action, reward=state.reward,
                           local_rewards=info["local_rewards"], next_obs=info["next_obs"],
-                          terminated=info["terminated"], done=state.done)
+                          terminated=info["terminated"], done=state.done, expert_action=expert_action)
 
     def init_one(key: jax.Array) -> LearnerState:
         k_net, k_env, k_run = jax.random.split(key, 3)
         nets = model.init(k_net)
         env_state = jax.vmap(env.reset)(jax.random.split(k_env, num_envs))
         # Shapes of one transition, without running a step.
+        zeros = jnp.zeros((num_envs, action_size))
         example = jax.eval_shape(
-            lambda s: transition_of(s.obs, jnp.zeros((num_envs, action_size)),
-                                    jax.vmap(env.step)(s, jnp.zeros((num_envs, action_size)))),
+            lambda s: transition_of(s.obs, zeros, jax.vmap(env.step)(s, zeros),
+                                    zeros if config.uses_expert else None),
             env_state)
         example = jax.tree.map(lambda x: jnp.zeros(x.shape, x.dtype), example)
         counters = Counters(vector_steps=jnp.int32(0), updates=jnp.int32(0), chunks=jnp.int32(0),
@@ -302,8 +399,8 @@ def make_train(config: TrainConfig, env) -> tuple[Callable[[jax.Array], LearnerS
                             noise_state=jnp.zeros((num_envs, action_size), jnp.float32),
                             key=k_run, counters=counters)
 
-    def explore(ls: LearnerState, obs, key):
-        k_noise, k_rand = jax.random.split(key)
+    def explore(ls: LearnerState, obs, key, expert_action):
+        k_noise, k_rand, k_expert = jax.random.split(key, 3)
         eps = jax.random.normal(k_noise, (num_envs, action_size))
         if config.noise_type == "ou":
             noise = ls.noise_state * (1.0 - config.ou_theta) + config.exploration_noise * eps
@@ -312,6 +409,11 @@ def make_train(config: TrainConfig, env) -> tuple[Callable[[jax.Array], LearnerS
         action = jnp.clip(model.policy(ls.actor.params, obs) + noise, -1.0, 1.0)
         random_action = jax.random.uniform(k_rand, (num_envs, action_size), minval=-1.0, maxval=1.0)
         action = jnp.where(ls.counters.vector_steps < warmup, random_action, action)
+        if config.num_expert_envs > 0:
+            # Expert envs follow the expert (plus its own noise) from the first step, warm-up included.
+            guided = jnp.clip(expert_action + config.expert_noise
+                              * jax.random.normal(k_expert, expert_action.shape), -1.0, 1.0)
+            action = jnp.where(expert_env[:, None] > 0, guided, action)
         return action, noise
 
     def updates(nets: Nets, rb, key, first_update):
@@ -319,7 +421,7 @@ def make_train(config: TrainConfig, env) -> tuple[Callable[[jax.Array], LearnerS
             nets = carry
             k, j = inp
             k_sample, k_update = jax.random.split(k)
-            batch = replay.sample(rb, k_sample, config.batch_size, config.gamma, config.n_step)
+            batch = sample_fn(rb, k_sample, config.batch_size, config.gamma, config.n_step)
             return model.update(nets, batch, k_update, first_update + j)
 
         keys = jax.random.split(key, config.updates_per_step)
@@ -327,14 +429,18 @@ def make_train(config: TrainConfig, env) -> tuple[Callable[[jax.Array], LearnerS
         return nets, jax.tree.map(jnp.mean, metrics)
 
     loss_keys = ("loss/critic_global", "loss/critic_local", "loss/actor", "q/mean")
+    if config.bc_weight > 0:
+        loss_keys += ("loss/bc", "bc/weight", "bc/q_filter_kept")
 
     def step(ls: LearnerState, _):
         key, k_act, k_upd = jax.random.split(ls.key, 3)
         obs = ls.env_state.obs
-        action, noise = explore(ls, obs, k_act)
+        # The expert's action at the state the envs are in now: the label of this transition.
+        expert_action = expert_policy(ls.env_state) if expert_policy is not None else None
+        action, noise = explore(ls, obs, k_act, expert_action)
         env_state = jax.vmap(env.step)(ls.env_state, action)
         done = env_state.done
-        rb = replay.add(ls.replay, transition_of(obs, action, env_state))
+        rb = replay.add(ls.replay, transition_of(obs, action, env_state, expert_action))
         noise = noise * (1.0 - done)[:, None]  # OU restarts with every episode
 
         learning = ls.counters.vector_steps >= warmup
@@ -353,6 +459,11 @@ def make_train(config: TrainConfig, env) -> tuple[Callable[[jax.Array], LearnerS
             "length_sum": jnp.sum(done * m["episode_length"]),
             "learning": learning.astype(jnp.float32),
             **{f"{k}_sum": jnp.sum(done * m[k]) for k in _outcome_keys(m)},
+            # The learner's own envs only (all envs unless expert_fraction > 0).
+            "learner_finished": jnp.sum(learner_env * done),
+            "learner_return_sum": jnp.sum(learner_env * done * m["episode_return"]),
+            "learner_success_sum": jnp.sum(learner_env * done * m["success"]) if "success" in m
+            else jnp.zeros(()),
             **{k: jnp.mean(v) for k, v in m.items() if k.startswith("reward/")},
             **{k: v * learning for k, v in losses.items()},
         }
@@ -384,6 +495,11 @@ def make_train(config: TrainConfig, env) -> tuple[Callable[[jax.Array], LearnerS
                                                    jnp.nan),
             "episode_length": per_episode(total["length_sum"]),
         }
+        lf = total["learner_finished"]
+        per_learner = lambda v: jnp.where(lf > 0, v / jnp.maximum(lf, 1), jnp.nan)
+        out["learner_episodes_this_chunk"] = lf
+        out["learner_mean_episode_return"] = per_learner(total["learner_return_sum"])
+        out["learner_success_rate"] = per_learner(total["learner_success_sum"])
         for k in ("success", "collision", "out_of_workspace", "nan"):
             if f"{k}_sum" in total:
                 name = "nan_rate" if k == "nan" else f"{k}_rate"

@@ -64,6 +64,10 @@ class Transition(NamedTuple):
     next_obs: jax.Array       # float32[..., S]      the true S_{t+1} (before auto-reset)
     terminated: jax.Array     # float32[...]         1: no bootstrap from next_obs
     done: jax.Array           # float32[...]         1: the episode ended here (stops n-step sums)
+    # float32[..., 6] the scripted expert's action at S_t: a teacher label for behaviour cloning.
+    # None (an empty pytree node) when the run uses no expert, so unguided runs store, sample and
+    # checkpoint exactly what they did before this field existed.
+    expert_action: jax.Array | None = None
 
 
 class ReplayState(NamedTuple):
@@ -83,6 +87,7 @@ class Batch(NamedTuple):
     local_rewards: jax.Array  # float32[B, A_env] n-step discounted local rewards
     next_obs: jax.Array       # float32[B, S] state to bootstrap from
     discount: jax.Array       # float32[B] γ^k · (1 − terminated): multiplies the target Q
+    expert_action: jax.Array | None = None  # float32[B, 6] expert label at obs (None: no expert)
 
 
 class Counters(NamedTuple):

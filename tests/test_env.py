@@ -80,12 +80,15 @@ def test_state_shapes_and_dtypes_vmapped(kin_env):
 
 def test_observation_extras():
     env = make_env("round", backend="kinematic", obs_joint_angles=True, obs_relative_pose=True)
-    assert env.obs_size == 15 + 6 + 6
+    assert env.obs_size == 15 + 6 + 12
     o1, o2 = env.agent_obs_indices
     joints = env.obs_layout["joint_angles"]
     assert set(joints) <= set(o1) and set(joints) <= set(o2)
     state = env.reset(jax.random.PRNGKey(0))
     np.testing.assert_allclose(state.obs[env.obs_layout["tip_in_hole"]], [0.0, 0.1, 0.34], atol=1e-5)
+    np.testing.assert_allclose(state.obs[env.obs_layout["tip_in_hole_fine"]],
+                               np.tanh(np.array([0.0, 0.1, 0.34]) / 0.005), atol=1e-5)
+    assert set(env.obs_layout["rotation_error"]) <= set(o2)
 
 
 def test_nan_action_is_clipped_and_counted(kin_env):
