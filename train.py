@@ -119,8 +119,10 @@ def _parse_env_overrides(parser: OneLineParser, items: list[str]) -> tuple[tuple
         if "=" not in item:
             parser.error(f"--env expects FIELD=VALUE, got {item!r}")
         key, text = item.split("=", 1)
+        # Python spellings too: --env obs_joint_angles=False must not become the truthy "False".
+        python_literals = {"True": True, "False": False, "None": None}
         try:
-            value = json.loads(text)
+            value = python_literals[text] if text in python_literals else json.loads(text)
         except json.JSONDecodeError:
             value = text
         out.append((key.strip(), tuple(value) if isinstance(value, list) else value))

@@ -152,6 +152,9 @@ class EnvConfig:
     """Half-range in rad of uniform per-joint noise added to the start pose."""
 
     def __post_init__(self) -> None:
+        for field in dataclasses.fields(self):
+            if field.type == "bool" and not isinstance(getattr(self, field.name), bool):
+                raise ConfigError(f"{field.name} must be True or False, got {getattr(self, field.name)!r}")
         if self.task not in TASKS:
             raise ConfigError(f"task must be one of {TASKS}, got {self.task!r}")
         if self.backend not in BACKENDS:

@@ -328,6 +328,11 @@ def preset(name: str, **overrides) -> TrainConfig:
                            total_episodes=200_000, **_GUIDED)
     else:
         raise ConfigError(f"preset must be one of {tuple(PRESETS_DOC)}, got {name!r}")
+    if "env_overrides" in overrides:
+        # --env adds to the preset's env settings (later wins) rather than replacing them.
+        merged = dict(base.env_overrides)
+        merged.update(dict(overrides["env_overrides"]))
+        overrides = {**overrides, "env_overrides": tuple(merged.items())}
     return base.replace(**overrides) if overrides else base
 
 

@@ -155,3 +155,13 @@ def test_smoke_real_env_writes_checkpoints_and_metrics(tmp_path):
     assert any(k.startswith("reward/") for k in rows[-1])
     assert rows[-1]["env_steps"] == 3 * 4 * 2
     assert rows[-1]["loss/critic_global"] is not None  # learning started after the 4-step warm-up
+
+
+def test_env_flag_adds_to_the_preset_env_settings():
+    import train
+
+    _, config, _, _ = train.resolve(["--preset", "cpu_guided", "--env", "obs_relative_pose=True",
+                                     "--env", "obs_joint_angles=False", "--out", "/tmp/unused"])
+    env = dict(config.env_overrides)
+    assert env["obs_relative_pose"] is True and env["obs_joint_angles"] is False
+    assert env["shaping_potential"] == 1.0   # kept from the preset
