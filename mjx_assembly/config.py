@@ -70,6 +70,13 @@ class EnvConfig:
     success_reward: float = 100.0
     """r_vc of Eq 21."""
 
+    success_value_bonus: bool = False
+    """Add to R_g the discounted value of staying in the hole forever, max(R_1 + R_2)·γ/(1 − γ).
+    Under Eq 21-30 as printed, hovering inside the virtual sphere earns up to 1 + e + π ≈ 6.9 per
+    step, worth ~690 at γ = 0.99, against a one-time r_vc = 100 that ends the episode: the optimal
+    policy never inserts. With the bonus, finishing is never worth less than hovering. Off in the
+    paper preset."""
+
     collision_penalty: float = -100.0
     """r_f of Eq 22; also charged for leaving the workspace and for a physics blow-up, so that
     ending an episode early is never a way out of the per-step angle penalty."""

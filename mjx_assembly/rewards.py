@@ -84,6 +84,14 @@ def _symmetric_orientation_error(rel_rot: jax.Array, task: str) -> jax.Array:
     return jnp.min(jnp.stack(angles))
 
 
+def success_reward(config: EnvConfig) -> float:
+    """r_vc, plus (with ``success_value_bonus``) the value of the largest per-step shaping reward."""
+    if not config.success_value_bonus:
+        return config.success_reward
+    max_per_step = 1.0 + math.e + math.pi   # max R_1 (r_L + r_in) + max R_2
+    return config.success_reward + max_per_step * config.gamma / (1.0 - config.gamma)
+
+
 def is_success(geo: Geometry, config: EnvConfig) -> jax.Array:
     """Eq 21's condition: Δl <= l, Δβ <= β and h_s >= h."""
     return ((geo.lateral <= config.position_tolerance)
@@ -140,7 +148,7 @@ def reward_terms(
     r_2 = math.pi - jnp.arccos(geo.quat_alignment)                     # Eq 29
     shaping = config.shaping_potential * (config.gamma * potential(geo, config) - prev_potential)
     terms = {
-        "R_g": jnp.where(success, config.success_reward, 0.0),          # Eq 21
+        "R_g": jnp.where(success, success_reward(config), 0.0),        # Eq 21
         "R_F": jnp.where(collision, config.collision_penalty, 0.0),     # Eq 22
         "R_workspace": jnp.where(left & ~collision, config.collision_penalty, 0.0),
         "R_theta": -jnp.log(jnp.sum(jnp.abs(joint_step)) + 1.0),       # Eq 23, as a penalty

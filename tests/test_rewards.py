@@ -132,3 +132,10 @@ def test_potential_shaping_telescopes():
                                     jnp.asarray(False), rewards.potential(g1, shaped), shaped)
     expected = (-float(g2.distance) + float(g1.distance)) / VS
     assert float(terms["shaping"]) == pytest.approx(expected, rel=1e-5)
+
+
+def test_success_value_bonus_outweighs_hovering():
+    bonus = CFG.replace(success_value_bonus=True, gamma=0.99)
+    _, t, _ = _terms([0.0, 0.0, 0.01], config=bonus, success=True)
+    hover_forever = (1 + math.e + math.pi) * 0.99 / 0.01
+    assert t["R_g"] == pytest.approx(100 + hover_forever, rel=1e-5)
