@@ -41,8 +41,7 @@ class ExpertConfig:
     """Orientation error below which the descent starts, rad."""
 
     overshoot: float = 0.001
-    """How far past the success depth the descent aims, m (4 mm above the bottom). With 3 mm, one
-    tilted round-hole trial in eight reached 97 mm and tripped the collision test."""
+    """How far past the success depth the descent aims, m (4 mm above the bottom)."""
 
     damping: float = 1e-4
     """Damped-least-squares regularisation."""

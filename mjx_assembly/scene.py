@@ -3,8 +3,8 @@ force/torque sensor, the shaft and a hole whose sizes come from :class:`EnvConfi
 
 Contact geometry is chosen for what MJX's JAX implementation supports:
 - square: a box shaft against five box slabs (box-box);
-- round: a cylinder shaft against a ring of vertical capsules (cylinder-capsule) and a bottom plane
-  (cylinder-plane); MJX has no cylinder-box. ``ROUND_RING_CAPSULES`` capsules of radius
+- round: a cylinder shaft against a ring of vertical capsules and a floor of horizontal capsules
+  (cylinder-capsule only); MJX has no cylinder-box, and its cylinder-plane contact misfired. ``ROUND_RING_CAPSULES`` capsules of radius
   ``ROUND_RING_RADIUS`` leave a free radial play of clearance/2 between capsules and at most
   ``round_hole_max_play`` between them (0.403 mm for 0.4 mm nominal): the physical 0.8 mm.
   Their hemispherical tops give the entrance a 5 mm rounded lip.
@@ -38,6 +38,7 @@ SENSOR_MASS = 0.1
 WALL_THICKNESS = 0.04
 ROUND_RING_CAPSULES = 24
 ROUND_RING_RADIUS = 0.005
+ROUND_FLOOR_CAPSULES = 5
 SHAFT_FRICTION = 0.3
 # Stiffer than MuJoCo's default (0.02 s): keeps penetration well under the 0.4 mm gap at the
 # forces that jam a shaft; requires physics_dt <= 0.005.
@@ -136,8 +137,14 @@ def _add_hole(spec: mujoco.MjSpec, config: EnvConfig) -> None:
             # is flush with the entrance plane.
             hole.add_geom(name=f"ring{i}", type=mujoco.mjtGeom.mjGEOM_CAPSULE,
                           fromto=[x, y, -depth, x, y, -r], size=[r, 0, 0], **wall)
-        hole.add_geom(name="bottom", type=mujoco.mjtGeom.mjGEOM_PLANE, size=[0.06, 0.06, 0.01],
-                      pos=[0, 0, -depth], **wall)
+        # The bottom: parallel horizontal capsules whose tops are flush with the hole depth. Not a
+        # plane: MJX's cylinder-plane contact reported 3 mm of penetration with the shaft tip 5 mm
+        # above the plane (C MuJoCo: no contact), which tripped the collision test.
+        span = gap_half - 0.001
+        for j, y in enumerate(np.linspace(-span + r, span - r, ROUND_FLOOR_CAPSULES)):
+            half = math.sqrt(max(gap_half**2 - y**2, 1e-8))
+            hole.add_geom(name=f"bottom{j}", type=mujoco.mjtGeom.mjGEOM_CAPSULE,
+                          fromto=[-half, y, -depth - r, half, y, -depth - r], size=[r, 0, 0], **wall)
     # Visual block around the bore (no collision) so the hole reads as a part on a fixture.
     outer = gap_half + WALL_THICKNESS
     hole.add_geom(name="fixture", type=mujoco.mjtGeom.mjGEOM_BOX, size=[outer * 1.6, outer * 1.6, 0.02],

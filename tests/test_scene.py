@@ -63,3 +63,14 @@ def test_scene_xml_roundtrip(tmp_path):
     path.write_text(spec.to_xml())
     model = mujoco.MjModel.from_xml_path(str(path))
     assert model.nu == 6 and model.nsensor == 2
+
+
+@pytest.mark.parametrize("task", ["square", "round"])
+def test_bottom_stops_the_tip_at_the_hole_depth(task):
+    config = EnvConfig(task=task)
+    model = scene.build_model(config)
+    data = mujoco.MjData(model)
+    half_length = model.geom_size[model.geom("shaft").id][2 if task == "square" else 1]
+    for tip_depth, touching in ((0.0995, False), (0.1005, True)):
+        centre = np.array([0, 0, -(tip_depth - half_length)])
+        assert (_min_distance(model, data, centre) < 0) == touching, (task, tip_depth)
