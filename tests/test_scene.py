@@ -27,12 +27,16 @@ def _min_distance(model, data, offset, shaft_rot=np.eye(3)):
     return best
 
 
+def _scene(task):
+    """Model, data and the shaft geom's half length (the tip is that far below the geom centre)."""
+    model = scene.build_model(EnvConfig(task=task))
+    half_length = model.geom_size[model.geom("shaft").id][2 if task == "square" else 1]
+    return model, mujoco.MjData(model), half_length
+
+
 @pytest.mark.parametrize("task", ["square", "round"])
 def test_free_clearance_is_0p8_mm(task):
-    config = EnvConfig(task=task)
-    model = scene.build_model(config)
-    data = mujoco.MjData(model)
-    half_length = model.geom_size[model.geom("shaft").id][2 if task == "square" else 1]
+    model, data, half_length = _scene(task)
     depth = 0.05 - half_length  # the geom centre sits this far below the entrance when the tip is 50 mm deep
     centred = _min_distance(model, data, np.array([0, 0, -depth]))
     assert centred == pytest.approx(0.0004, abs=2e-5)
@@ -67,10 +71,7 @@ def test_scene_xml_roundtrip(tmp_path):
 
 @pytest.mark.parametrize("task", ["square", "round"])
 def test_bottom_stops_the_tip_at_the_hole_depth(task):
-    config = EnvConfig(task=task)
-    model = scene.build_model(config)
-    data = mujoco.MjData(model)
-    half_length = model.geom_size[model.geom("shaft").id][2 if task == "square" else 1]
+    model, data, half_length = _scene(task)
     for tip_depth, touching in ((0.0995, False), (0.1005, True)):
         centre = np.array([0, 0, -(tip_depth - half_length)])
         assert (_min_distance(model, data, centre) < 0) == touching, (task, tip_depth)
