@@ -94,3 +94,56 @@ def _refill_empty(abstract: Any, restored: Any) -> Any:
         raise ValueError("restored checkpoint does not match the learner state's structure")
     return treedef.unflatten([jnp.zeros(a.shape, a.dtype) if a is not None and a.size == 0 else r
                               for a, r in zip(leaves, got)])
+
+
+def export_policy(run_dir: str, out_dir: str, step: int | None = None) -> int:
+    """Copy a train.py run's actor (online parameters only) into ``out_dir`` as a small run directory.
+
+    The result (``config.json``, ``metrics.jsonl``, ``checkpoints/<step>/``) loads with
+    ``eval.py --checkpoint out_dir`` like the full run, but holds kilobytes instead of the learner
+    state (replay buffer, env states, optimizer moments), so trained policies can ship in the repo.
+    Returns the exported step.
+    """
+    import json
+    import shutil
+
+    import numpy as np
+
+    from mjx_assembly.evaluation import load_run
+
+    run = load_run(run_dir, step)
+    os.makedirs(out_dir, exist_ok=True)
+    with open(os.path.join(run_dir, "config.json")) as f:
+        config = json.load(f)
+    with open(os.path.join(out_dir, "config.json"), "w") as f:
+        json.dump({**config, "exported_from": {"run_dir": os.path.normpath(run_dir), "step": run.step}},
+                  f, indent=1)
+    metrics = os.path.join(run_dir, "metrics.jsonl")
+    if os.path.exists(metrics):
+        shutil.copyfile(metrics, os.path.join(out_dir, "metrics.jsonl"))
+    manager = ocp.CheckpointManager(os.path.abspath(os.path.join(out_dir, "checkpoints")),
+                                    options=ocp.CheckpointManagerOptions(max_to_keep=1, create=True))
+    params = jax.tree.map(np.asarray, run.actor_params)
+    manager.save(run.step, args=ocp.args.Composite(
+        state=ocp.args.StandardSave({"actor": {"params": params}})), force=True)
+    manager.wait_until_finished()
+    manager.close()
+    return run.step
+
+
+def main() -> None:
+    import argparse
+
+    parser = argparse.ArgumentParser(description="Checkpoint tools.")
+    sub = parser.add_subparsers(dest="command", required=True)
+    export = sub.add_parser("export", help=export_policy.__doc__.splitlines()[0])
+    export.add_argument("run_dir")
+    export.add_argument("out_dir")
+    export.add_argument("--step", type=int, default=None, help="default: the latest")
+    args = parser.parse_args()
+    step = export_policy(args.run_dir, args.out_dir, args.step)
+    print(f"exported {args.run_dir} step {step} -> {args.out_dir}")
+
+
+if __name__ == "__main__":
+    main()

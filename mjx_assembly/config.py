@@ -29,6 +29,14 @@ class EnvConfig:
     """'mjx': full contact physics. 'kinematic': joints follow their targets exactly, no contact and
     no force sensing (a fast toy of the same task, for CPU learning tests and reward experiments)."""
 
+    kinematic_walls: bool = True
+    """'kinematic' only: any overlap of the shaft with the hole's walls, rim or bottom ends the
+    episode as a collision (R_F, Eq 22), tested on the shaft's corners (square) or rim (round) at
+    its tip face and where it crosses the entrance plane. In MJX such contact trips the 50 N/s
+    F/T test at once, so without this a toy-trained policy that brushes a wall with 0.38 mm of its
+    0.4 mm gap succeeds in the toy and collides on the real env (measured, benchmarks/LEVERS_CPU.md).
+    False: the shaft passes through the walls (only the tip's pose at the success depth counts)."""
+
     # --- geometry (Sec 4.2.2) ---
     shaft_width: float | None = None
     """Square edge or round diameter of the shaft in m; None: 0.025 (square) / 0.040 (round)."""
@@ -55,7 +63,26 @@ class EnvConfig:
 
     # --- actions (Sec 3.5.2, Eq 19-20) ---
     max_joint_step: float = math.radians(3.0)
-    """Largest joint increment per step in rad: an action of ±1 moves a servo target by this."""
+    """Largest joint increment per step in rad: an action of ±1 moves a servo target by this. With
+    ``action_space='cartesian'`` it still bounds every joint's increment (the whole step shrinks)."""
+
+    action_space: Literal["joint", "cartesian"] = "joint"
+    """'joint' (the paper, Eq 19-20): the six numbers are joint increments; agent 1 moves joints 1-3,
+    agent 2 joints 4-6. 'cartesian' (not in the paper): agent 1 gives the tip's translation and
+    agent 2 its rotation, both along the hole frame's axes, mapped to joint increments by damped least
+    squares on the tip Jacobian. The split by agent is the paper's own (position / orientation), but
+    a tip error maps to actions without the configuration-dependent inverse Jacobian the joint space
+    asks the actor to learn, and one action unit is the same distance everywhere."""
+
+    max_translation_step: float = 0.01
+    """'cartesian' only: tip translation per step and hole-frame axis at action ±1, m (10 mm: the
+    354 mm approach takes ~40 steps, and 0.4 mm of clearance is 0.04 action units)."""
+
+    max_rotation_step: float = math.radians(2.0)
+    """'cartesian' only: tip rotation per step about each hole-frame axis at action ±1, rad."""
+
+    cartesian_damping: float = 1e-4
+    """'cartesian' only: damped-least-squares regularisation of the Jacobian inverse (m², rad²)."""
 
     # --- observations (Eq 17-18) ---
     obs_joint_angles: bool = False
@@ -181,6 +208,12 @@ class EnvConfig:
             raise ConfigError(f"lambda_z must lie in (0, 1) (Eq 25), got {self.lambda_z}")
         if self.success_depth > self.hole_depth:
             raise ConfigError("success_depth must not exceed hole_depth")
+        if self.action_space not in ("joint", "cartesian"):
+            raise ConfigError(f"action_space must be 'joint' or 'cartesian', got {self.action_space!r}")
+        _positive(self, "max_translation_step", "max_rotation_step", "cartesian_damping")
+        if self.max_translation_step > 0.05 or self.max_rotation_step > math.radians(10):
+            raise ConfigError("max_translation_step above 50 mm or max_rotation_step above 10° per "
+                              "step is outside the task's safety model")
         if self.max_joint_step > math.radians(10):
             raise ConfigError("max_joint_step above 10° per step is outside the task's safety model")
         if self.max_episode_steps < 1:

@@ -4,7 +4,9 @@ One env step is ΔT = ``control_dt`` of physics (Table 3). The action's six numb
 joint increments of at most ``max_joint_step`` added to the servo targets (Sec 3.5.2); agent 1 owns
 joints 1-3 and agent 2 joints 4-6 (Eq 19-20). Within a step the servo target moves linearly from the old to
 the new target, so the arm moves smoothly (the paper's controller limits the angle per step for the
-same reason, Sec 5.1.2).
+same reason, Sec 5.1.2). With ``action_space='cartesian'`` (not in the paper) the six numbers are a
+tip translation and rotation in the hole frame instead, turned into joint increments here
+(``joint_step_of``), and the same per-joint limit applies.
 
 Finished envs reset themselves inside ``step`` (auto-reset), so a vmapped batch keeps running; the
 transition's true next state is kept in ``info["next_obs"]``.
@@ -34,6 +36,22 @@ _RAMP_FRACTION = 1.0
 AGENT_ACTION_INDICES = ((0, 1, 2), (3, 4, 5))
 _FINE_POSITION = 0.005   # m
 _FINE_ANGLE = math.radians(3.0)
+
+
+def full_float32(fn):
+    """Trace ``fn`` with full-float32 matrix products.
+
+    On NVIDIA GPUs XLA's default float32 matmul runs in TF32 (10-bit mantissa). Measured on an H100
+    (benchmarks/RESULTS.md, 2026-12-13): with it the scripted expert assembled the round hole in
+    0/256 trials at the paper's fixed pose (256/256 with full precision): a 1e-3 relative error on a
+    1.3 m arm is a millimetre, against 0.4 mm of clearance. The precision is fixed at trace time, so
+    it holds inside any outer jit; the networks keep the default.
+    """
+    @functools.wraps(fn)
+    def wrapper(*args, **kwargs):
+        with jax.default_matmul_precision("float32"):
+            return fn(*args, **kwargs)
+    return wrapper
 
 
 @struct.dataclass
@@ -131,6 +149,7 @@ class AssemblyEnv:
         return jnp.concatenate(parts).astype(jnp.float32)
 
     # ------------------------------------------------------------------ reset
+    @full_float32
     def sample_hole(self, key: jax.Array) -> tuple[jax.Array, jax.Array]:
         """A hole pose (P_G, q_G) drawn from the configured ranges (Sec 5.3)."""
         c = self.config
@@ -144,10 +163,12 @@ class AssemblyEnv:
             kinematics.axis_angle_quaternion([0.0, 0.0, 1.0], yaw))
         return pos, quat
 
+    @full_float32
     def reset(self, key: jax.Array) -> State:
         key, k_hole = jax.random.split(key)
         return self.reset_with_hole(key, *self.sample_hole(k_hole))
 
+    @full_float32
     def reset_with_hole(self, key: jax.Array, hole_pos: jax.Array, hole_quat: jax.Array) -> State:
         """Reset with a given hole pose, so one compiled env can run any experiment's poses."""
         key, k_start = jax.random.split(key)
@@ -194,6 +215,7 @@ class AssemblyEnv:
                 data = mjx.forward(self.mjx_model, data)
         return data
 
+    @full_float32
     def sensed_wrench(self, data) -> jax.Array:
         """(F, M) at the sensor site in its frame, as the collision test sees it (Sec 5.1.2)."""
         if self.config.backend == "kinematic":
@@ -233,6 +255,34 @@ class AssemblyEnv:
         data, _ = jax.lax.scan(substep, data, fractions)
         return data
 
+    @full_float32
+    def joint_step_of(self, action: jax.Array, target: jax.Array, hole_rot: jax.Array) -> jax.Array:
+        """Joint increments (rad) that ``action`` asks for from the servo targets ``target``."""
+        c = self.config
+        if c.action_space == "joint":
+            return action * c.max_joint_step
+        limits = jnp.concatenate([jnp.full(3, c.max_translation_step), jnp.full(3, c.max_rotation_step)])
+        twist_hole = action * limits
+        twist = jnp.concatenate([hole_rot @ twist_hole[:3], hole_rot @ twist_hole[3:]])
+        return _limited_joint_step(twist, target, c.cartesian_damping, c.max_joint_step)
+
+    @full_float32
+    def action_of_twist(self, twist: jax.Array, target: jax.Array, hole_rot: jax.Array,
+                        damping: float | None = None) -> jax.Array:
+        """The action that moves the tip by ``twist`` (world-frame [dp, dω]) as far as one step
+        allows, keeping its direction: the inverse of ``joint_step_of`` (used by the expert)."""
+        c = self.config
+        if c.action_space == "joint":
+            damping = c.cartesian_damping if damping is None else damping
+            return jnp.clip(_limited_joint_step(twist, target, damping, c.max_joint_step)
+                            / c.max_joint_step, -1.0, 1.0)
+        limits = jnp.concatenate([jnp.full(3, c.max_translation_step), jnp.full(3, c.max_rotation_step)])
+        action = jnp.concatenate([hole_rot.T @ twist[:3], hole_rot.T @ twist[3:]]) / limits
+        # Shrink the whole twist into the box rather than clipping each axis, so it keeps pointing
+        # at the goal; the joint limit may shrink it further inside the env.
+        return action * jnp.minimum(1.0, 1.0 / (jnp.max(jnp.abs(action)) + 1e-12))
+
+    @full_float32
     def step(self, state: State, action: jax.Array) -> State:
         c = self.config
         action = jnp.asarray(action, jnp.float32)
@@ -240,7 +290,7 @@ class AssemblyEnv:
         # Documented clip: non-finite entries become 0 (no motion), the rest is clipped to [-1, 1].
         action = jnp.clip(jnp.where(jnp.isfinite(action), action, 0.0), -1.0, 1.0)
         target_prev = state.info["target"]
-        target = jnp.clip(target_prev + action * c.max_joint_step,
+        target = jnp.clip(target_prev + self.joint_step_of(action, target_prev, state.info["hole_rot"]),
                           self.joint_range[:, 0], self.joint_range[:, 1])
         joint_step = target - target_prev
 
@@ -258,6 +308,8 @@ class AssemblyEnv:
 
         if c.backend == "mjx":
             collision = rewards.collision_detected(ft_safe, state.info["prev_ft"], c) & ~blew_up
+        elif c.kinematic_walls:
+            collision = rewards.wall_contact(geo, tip_rot, hole_rot, c) & ~blew_up
         else:
             collision = jnp.zeros((), bool)
         success = rewards.is_success(geo, c) & ~collision & ~blew_up
@@ -323,6 +375,13 @@ class AssemblyEnv:
                 for k, v in state.info.items()}
         info["rng"] = jnp.where(done, fresh.info["rng"], rng)
         return state.replace(data=data, obs=pick(fresh.obs, state.obs), info=info)
+
+
+def _limited_joint_step(twist: jax.Array, qpos: jax.Array, damping: float, max_joint_step: float):
+    """Damped-least-squares joint increment for a tip twist, shrunk as a whole to the joint limit."""
+    jac = kinematics.tip_jacobian(qpos)
+    dq = jnp.linalg.solve(jac.T @ jac + damping * jnp.eye(6, dtype=jac.dtype), jac.T @ twist)
+    return dq * jnp.minimum(1.0, max_joint_step / (jnp.max(jnp.abs(dq)) + 1e-12))
 
 
 @functools.lru_cache(maxsize=None)

@@ -1,6 +1,7 @@
 """A scripted expert: a Cartesian servo on the tip frame through the JAX kinematics.
 
-It proves the task is solvable with the env's own actions (joint increments of at most 3°) and is
+It proves the task is solvable with the env's own actions (joint increments of at most 3°, or the
+tip increments of ``action_space='cartesian'``) and is
 the classical-controller baseline. Each step it picks a tip goal (a stand-off point on the hole axis
 until position and orientation match, then points down the axis to the success depth), limits the
 Cartesian step, and maps it to joint increments with damped least squares on the 6x6 Jacobian.
@@ -18,7 +19,7 @@ import jax
 import jax.numpy as jnp
 
 from mjx_assembly import kinematics
-from mjx_assembly.env import AssemblyEnv, State
+from mjx_assembly.env import AssemblyEnv, State, full_float32
 
 
 @dataclasses.dataclass(frozen=True)
@@ -44,7 +45,7 @@ class ExpertConfig:
     """How far past the success depth the descent aims, m (4 mm above the bottom)."""
 
     damping: float = 1e-4
-    """Damped-least-squares regularisation."""
+    """Damped-least-squares regularisation (joint actions; Cartesian actions use the env's)."""
 
     position_bias: tuple[float, float] = (0.0, 0.0)
     """Deliberate lateral offset (hole frame x, y) of every goal, m: a misaligned expert for tests."""
@@ -60,6 +61,7 @@ def make_expert(env: AssemblyEnv, config: ExpertConfig | None = None):
     depth_goal = env_cfg.success_depth + cfg.overshoot
     yaw_options = _yaw_options(env_cfg)
 
+    @full_float32
     def policy(state: State) -> jax.Array:
         qpos = state.info["target"]
         hole_pos, hole_rot = state.info["hole_pos"], state.info["hole_rot"]
@@ -86,11 +88,9 @@ def make_expert(env: AssemblyEnv, config: ExpertConfig | None = None):
         delta_pos = delta_pos * jnp.minimum(1.0, step_limit / (jnp.linalg.norm(delta_pos) + 1e-12))
         delta_rot = kinematics.rotation_error_vector(tip_rot, goal_rot)
         twist = jnp.concatenate([delta_pos, delta_rot])
-        jac = kinematics.tip_jacobian(qpos)
-        dq = jnp.linalg.solve(jac.T @ jac + cfg.damping * jnp.eye(6), jac.T @ twist)
-        # Keep the direction and shrink the whole step to the 3° joint limit.
-        scale = jnp.minimum(1.0, env_cfg.max_joint_step / (jnp.max(jnp.abs(dq)) + 1e-12))
-        return jnp.clip(dq * scale / env_cfg.max_joint_step, -1.0, 1.0)
+        # In either action space: the action that moves the tip along this twist as far as one step
+        # allows, direction kept (damped least squares + the 3° joint limit for joint actions).
+        return env.action_of_twist(twist, qpos, hole_rot, damping=cfg.damping)
 
     return policy
 

@@ -16,7 +16,7 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 
-from mjx_assembly import kinematics
+from mjx_assembly import kinematics, scene
 from mjx_assembly.config import EnvConfig
 
 # Names of the terms that add up to the global reward (Eq 30, per step), in logging order.
@@ -164,6 +164,59 @@ def reward_terms(
     }
     cast = lambda d: {k: jnp.asarray(v, f32) for k, v in d.items()}
     return cast(terms), cast(parts)
+
+
+# Points on the round shaft's rim tested against the bore: a 128-gon lies within r(1 - cos(π/128))
+# = 6 µm of the 40 mm circle, 1.5% of the 0.4 mm gap.
+_ROUND_RIM_POINTS = 128
+
+
+def _shaft_outline(config: EnvConfig) -> jax.Array:
+    """The shaft's cross-section outline in frame M (z = 0 plane), [K, 3]."""
+    half = config.shaft_size / 2
+    if config.task == "square":
+        xy = [[half, half], [half, -half], [-half, half], [-half, -half]]
+    else:
+        angles = [2 * math.pi * k / _ROUND_RIM_POINTS for k in range(_ROUND_RIM_POINTS)]
+        xy = [[half * math.cos(a), half * math.sin(a)] for a in angles]
+    return jnp.asarray([[x, y, 0.0] for x, y in xy], jnp.float32)
+
+
+def wall_contact(geo: Geometry, tip_rot: jax.Array, hole_rot: jax.Array, config: EnvConfig) -> jax.Array:
+    """Rigid-geometry contact test of the kinematic backend: does the shaft overlap the hole body?
+
+    The shaft's part inside the straight bore is the convex hull of its tip-face outline and of
+    where its edges cross the top of the straight wall; the bore is convex, so the shaft is clear
+    iff those points are.
+    A point below the plane touches if it lies in the wall material around the bore, or below the
+    bottom. Tested against MuJoCo's own shaft-hole distance in tests/test_scene.py.
+    """
+    rel_rot = hole_rot.T @ tip_rot
+    tip_face = geo.tip_in_hole + _shaft_outline(config) @ rel_rot.T          # [K, 3], frame G
+    axis = rel_rot[:, 2]                                                     # back along the shaft
+    gap_half = config.hole_width / 2
+    if config.task == "square":
+        rim_depth, wall = 0.0, scene.WALL_THICKNESS      # box walls: a sharp rim at the entrance
+    else:
+        # The capsule ring's rim is rounded: its caps (radius r, tops flush with the entrance)
+        # open the bore to gap_half + r at the plane; the straight wall starts r below it.
+        r = scene.ROUND_RING_RADIUS
+        rim_depth, wall = r, 2 * r
+    # Where each edge, followed back up the shaft, crosses the top of the straight wall.
+    rise = jnp.maximum(axis[2], 1e-3)
+    at_rim = tip_face + jnp.maximum(-rim_depth - tip_face[:, 2:3], 0.0) / rise * axis
+    points = jnp.concatenate([tip_face, at_rim])
+    below = jnp.concatenate([tip_face[:, 2], tip_face[:, 2]]) < 0.0
+    if config.task == "square":
+        extent = jnp.max(jnp.abs(points[:, :2]), axis=1)
+        gap = jnp.full(points.shape[0], gap_half)
+    else:
+        extent = jnp.sqrt(jnp.sum(points[:, :2] ** 2, axis=1))
+        above_wall = jnp.clip(points[:, 2] + rim_depth, 0.0, rim_depth)   # height into the cap
+        gap = gap_half + rim_depth - jnp.sqrt(jnp.maximum(rim_depth**2 - above_wall**2, 0.0))
+    in_fixture = extent < gap_half + wall
+    in_wall = (extent > gap) | (points[:, 2] < -config.hole_depth)
+    return jnp.any(below & in_fixture & in_wall)
 
 
 def collision_detected(ft_now: jax.Array, ft_prev: jax.Array, config: EnvConfig) -> jax.Array:

@@ -33,19 +33,24 @@ PRESETS_DOC = {
     "gpu": "thousands of envs on one GPU: 4096 envs, batch 4096, 16 updates per vector step.",
     "cpu": "tiny: kinematic toy env near the paper's task (50-step episodes, shaping, joint angles "
            "observed, TD3 tricks), 16 envs, small nets; about a minute on a laptop CPU.",
-    "cpu_guided": "kinematic toy from the paper's start pose with expert guidance (a quarter of the "
-                  "envs run the scripted expert, behaviour cloning toward its labels on every "
-                  "state), joint angles observed, shaping, TD3 tricks; CPU-sized.",
-    "gpu_guided": "the guided levers on the mjx env at GPU scale: 4096 envs, batch 4096, a quarter "
-                  "of the envs run the expert, BC on every state, joint angles observed, shaping.",
+    "cpu_guided": "kinematic toy (with rigid walls) from the paper's start pose with expert guidance "
+                  "(a quarter of the envs run the scripted expert, behaviour cloning toward its "
+                  "labels on every state), Cartesian actions, joint angles and hole-frame pose "
+                  "observed, shaping, success value bonus, TD3 tricks; CPU-sized.",
+    "gpu_guided": "the guided levers of cpu_guided on the mjx env at GPU scale: 4096 envs, batch "
+                  "4096, 16 updates per vector step.",
 }
 
 # The levers the guided presets share (benchmarks/LEVERS_CPU.md measures each of them).
+# Cartesian actions are what made the learned actor precise enough to insert (0/32 deterministic
+# successes with joint actions, 32/32 with Cartesian ones, same budget; LEVERS_CPU.md, runs E-H).
 _GUIDED = dict(
-    expert_fraction=0.25, expert_noise=0.0, bc_weight=10.0, bc_q_normalize=True,
+    expert_fraction=0.25, expert_noise=0.0, bc_weight=100.0, bc_q_normalize=True,
     twin_critics=True, target_noise=0.2, policy_delay=2, exploration_noise=0.1,
     max_episode_steps=150,
-    env_overrides=(("shaping_potential", 1.0), ("obs_joint_angles", True)),
+    env_overrides=(("shaping_potential", 1.0), ("obs_joint_angles", True),
+                   ("obs_relative_pose", True), ("success_value_bonus", True),
+                   ("action_space", "cartesian")),
 )
 
 

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 from mujoco import mjx
 
-from mjx_assembly import ConfigError, EnvConfig, make_env
+from mjx_assembly import ConfigError, EnvConfig, kinematics, make_env
 from mjx_assembly.expert import make_expert
 
 
@@ -179,3 +179,74 @@ def test_physics_blow_up_ends_only_that_episode(mjx_env, mjx_step):
     for leaf in jax.tree.leaves((state.obs, state.reward, state.data.qpos, state.data.qvel,
                                  state.metrics, state.info["next_obs"])):
         assert np.all(np.isfinite(np.asarray(leaf)))
+
+
+def test_cartesian_actions_move_the_tip_along_the_hole_axes():
+    """action_space='cartesian': an action is a tip twist in the hole frame, checked against the FK."""
+    # Start over the hole, away from the paper's start pose: θ5 = 0 there is a wrist singularity,
+    # where joint 1's turn of the tool cannot be undone and a pure translation is infeasible.
+    aligned = tuple(math.radians(a) for a in (0.0, 16.9, -13.9, 0.0, 87.0, 0.0))
+    env = make_env("square", backend="kinematic", action_space="cartesian", start_qpos=aligned,
+                   hole_tilt=math.radians(10), kinematic_walls=False)
+    state = env.reset(jax.random.PRNGKey(0))
+    hole_rot = state.info["hole_rot"]
+    tip0, rot0 = kinematics.tip_pose(state.info["target"])
+    # 0.3 of the limit along the hole's own x axis: small enough to stay inside the 3° joint limit.
+    action = jnp.array([0.3, 0.0, 0.0, 0.0, 0.0, 0.0])
+    nxt = env.step(state, action)
+    tip1, rot1 = kinematics.tip_pose(nxt.info["target"])
+    moved_hole = np.asarray(hole_rot.T @ (tip1 - tip0))
+    expected = 0.3 * env.config.max_translation_step
+    np.testing.assert_allclose(moved_hole, [expected, 0.0, 0.0], atol=0.03 * expected)
+    turn = np.asarray(kinematics.rotation_error_vector(rot0, rot1))
+    assert np.linalg.norm(turn) < math.radians(0.05)
+    # A rotation action about the hole z axis turns the tip about it and barely moves the tip.
+    nxt = env.step(state, jnp.array([0.0, 0.0, 0.0, 0.0, 0.0, 0.5]))
+    tip2, rot2 = kinematics.tip_pose(nxt.info["target"])
+    turn_hole = np.asarray(hole_rot.T @ kinematics.rotation_error_vector(rot0, rot2))
+    np.testing.assert_allclose(turn_hole, [0, 0, 0.5 * env.config.max_rotation_step], atol=2e-4)
+    assert np.linalg.norm(np.asarray(tip2 - tip0)) < 2e-4
+    # Never more than the per-joint limit, whatever the action.
+    nxt = env.step(state, jnp.ones(6))
+    assert np.max(np.abs(np.asarray(nxt.info["target"] - state.info["target"]))) <= env.config.max_joint_step + 1e-6
+    # action_of_twist inverts joint_step_of (inside the limits).
+    twist = jnp.concatenate([hole_rot @ jnp.array([0.002, -0.001, 0.003]), hole_rot @ jnp.array([0.0, 0.01, 0.0])])
+    a = env.action_of_twist(twist, state.info["target"], hole_rot)
+    dq = env.joint_step_of(a, state.info["target"], hole_rot)
+    np.testing.assert_allclose(np.asarray(kinematics.tip_jacobian(state.info["target"]) @ dq),
+                               np.asarray(twist), atol=1e-5)
+    with pytest.raises(ConfigError, match="action_space"):
+        make_env("square", action_space="polar")
+    with pytest.raises(ConfigError, match="max_translation_step"):
+        make_env("square", action_space="cartesian", max_translation_step=0.2)
+
+
+def _dot_precisions(jaxpr) -> list:
+    """Precision of every dot_general in a jaxpr, sub-jaxprs (scan, cond, pjit, custom rules) included."""
+    found = []
+    for eqn in jaxpr.eqns:
+        if eqn.primitive.name == "dot_general":
+            found.append(eqn.params.get("precision"))
+        for value in eqn.params.values():
+            for sub in (value if isinstance(value, (tuple, list)) else (value,)):
+                inner = getattr(sub, "jaxpr", sub)
+                if hasattr(inner, "eqns"):
+                    found += _dot_precisions(inner)
+    return found
+
+
+@pytest.mark.parametrize("backend", ["kinematic", "mjx"])
+def test_env_and_expert_trace_full_float32_matmuls(backend):
+    """GPUs default float32 matmuls to TF32, which broke the round-hole expert on an H100 (0/256);
+    every product the physics, kinematics and expert trace must ask for full float32."""
+    from jax import lax
+
+    env = make_env("round", backend=backend, action_space="cartesian")
+    state = env.reset(jax.random.PRNGKey(0))
+    expert = make_expert(env)
+    for fn, args in ((env.step, (state, jnp.zeros(6))), (env.reset, (jax.random.PRNGKey(1),)),
+                     (expert, (state,))):
+        precisions = _dot_precisions(jax.make_jaxpr(fn)(*args).jaxpr)
+        assert precisions, fn
+        highest = (lax.Precision.HIGHEST, lax.Precision.HIGHEST)
+        assert all(p == highest for p in precisions), (fn, set(map(str, precisions)))

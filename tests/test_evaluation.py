@@ -177,6 +177,23 @@ def test_load_run_restores_the_actor(tiny_run):
     np.testing.assert_array_equal(action, run.policy()(fake_state))
 
 
+def test_exported_policy_is_small_and_loads_the_same_actor(tiny_run, tmp_path):
+    """checkpointing.export_policy: the shippable actor-only copy restores the same parameters."""
+    from mjx_assembly.checkpointing import export_policy
+
+    run_dir, state, _ = tiny_run
+    out = str(tmp_path / "exported")
+    assert export_policy(run_dir, out) == 1
+    run = ev.load_run(out)
+    assert run.label == "DE-MADDPG" and run.step == 1
+    for a, b in zip(jax.tree.leaves(run.actor_params), jax.tree.leaves(state.actor.params)):
+        np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
+    size = sum(os.path.getsize(os.path.join(d, f)) for d, _, fs in os.walk(out) for f in fs)
+    full = sum(os.path.getsize(os.path.join(d, f)) for d, _, fs in os.walk(run_dir) for f in fs)
+    assert size < full / 2, (size, full)   # no replay buffer, env states or optimizer moments
+    assert json.load(open(os.path.join(out, "config.json")))["exported_from"]["step"] == 1
+
+
 def test_eval_cli_on_checkpoint(tiny_run, tmp_path, capsys):
     run_dir, _, _ = tiny_run
     out = tmp_path / "eval"

@@ -75,3 +75,37 @@ def test_bottom_stops_the_tip_at_the_hole_depth(task):
     for tip_depth, touching in ((0.0995, False), (0.1005, True)):
         centre = np.array([0, 0, -(tip_depth - half_length)])
         assert (_min_distance(model, data, centre) < 0) == touching, (task, tip_depth)
+
+
+@pytest.mark.parametrize("task", ["square", "round"])
+def test_kinematic_wall_test_matches_mujoco_contact(task):
+    """The kinematic backend's rigid contact test (rewards.wall_contact) against MuJoCo's own
+    distance between the shaft and the hole geoms, on random poses near and in the bore."""
+    import jax.numpy as jnp
+    from mjx_assembly import kinematics, rewards
+
+    model, data, half_length = _scene(task)
+    config = EnvConfig(task=task, backend="kinematic")
+    rng = np.random.default_rng(0)
+    agree, near_boundary = 0, 0
+    n = 300
+    for _ in range(n):
+        tip = np.array([*rng.uniform(-0.0006, 0.0006, 2), -rng.uniform(-0.003, 0.099)])
+        axis = rng.normal(size=3)
+        rot_vec = axis / np.linalg.norm(axis) * math.radians(rng.uniform(0.0, 1.5))
+        quat = np.asarray(kinematics.axis_angle_quaternion(rot_vec / (np.linalg.norm(rot_vec) + 1e-12),
+                                                           np.linalg.norm(rot_vec)))
+        rot = np.asarray(kinematics.quaternion_to_rotation(jnp.asarray(quat)), np.float64)
+        # The geom centre sits half_length back up the shaft (frame M's +z) from the tip.
+        distance = _min_distance(model, data, tip + rot @ np.array([0, 0, half_length]), rot)
+        geo = rewards.geometry(jnp.asarray(tip, jnp.float32), jnp.asarray(rot, jnp.float32),
+                               jnp.zeros(3), jnp.eye(3), config)
+        predicted = bool(rewards.wall_contact(geo, jnp.asarray(rot, jnp.float32), jnp.eye(3), config))
+        if predicted == (distance < 0):
+            agree += 1
+        else:
+            # Disagreement only within a few micrometres of touching (float32 poses, the round
+            # ring's 3.5 µm scallop, the 128-gon rim).
+            assert abs(distance) < 1.5e-5, (tip, rot_vec, distance, predicted)
+            near_boundary += 1
+    assert agree >= 0.97 * n, (agree, near_boundary)

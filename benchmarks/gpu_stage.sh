@@ -1,0 +1,44 @@
+#!/usr/bin/env bash
+# One device call = one stage. Every step has its own timeout so a slow step still leaves the
+# others' logs under $OUT. Usage on the device: bash benchmarks/gpu_stage.sh STAGE
+# (the lent machine has no mujoco: the caller installs the carried wheels first, see RESULTS.md).
+set -u
+OUT=${OUT:-/tmp/out}; mkdir -p "$OUT"
+export PYTHONUNBUFFERED=1
+# Compiles dominate short calls; the cache lives in the (ignored) repo folder, which a warm
+# machine keeps between calls.
+export JAX_COMPILATION_CACHE_DIR=$PWD/.jaxcache
+export JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS=1
+step() {  # step NAME SECONDS CMD...
+  local name=$1 secs=$2; shift 2
+  echo "=== $name ($(date -u +%H:%M:%S), limit ${secs}s): $*"
+  local t0=$SECONDS
+  timeout "$secs" "$@" > "$OUT/$name.log" 2>&1
+  local rc=$?
+  echo "=== $name rc=$rc in $((SECONDS - t0))s"
+  grep -v '^Failed to import' "$OUT/$name.log" | tail -n 25
+}
+case "$1" in
+  env)
+    nvidia-smi --query-gpu=name,memory.total,clocks.sm,clocks.max.sm,power.limit --format=csv > "$OUT/gpu.txt" 2>&1; cat "$OUT/gpu.txt"
+    step env_square 300 python benchmarks/env_throughput.py --envs 1024 4096 16384 --task square --steps 10 --json "$OUT/env_square.json"
+    step env_round 200 python benchmarks/env_throughput.py --envs 4096 16384 --task round --steps 10 --json "$OUT/env_round.json"
+    ;;
+  expert)
+    step expert 540 python eval.py --policy expert --task both --experiment all --trials 1024 --out "$OUT/expert"
+    grep -A12 "^Policy" "$OUT/expert/eval.md" 2>/dev/null || grep -A12 "^Policy" "$OUT/expert.log"
+    ;;
+  train)
+    step train_tp 260 python benchmarks/train_throughput.py --num-envs 1024 4096 --json "$OUT/train_tp.json"
+    step scaling 260 python benchmarks/scaling.py --json "$OUT/scaling.json"
+    ;;
+  learn)
+    step guided ${LEARN_SECONDS:-420} python train.py --preset gpu_guided --task square --out runs/gpu_guided \
+      --checkpoint-every 5 --no-progress ${RESUME:+--resume}
+    step guided_eval 120 python eval.py --checkpoint runs/gpu_guided --trials 1024 --out runs/gpu_guided/eval
+    # The run directory holds GiBs of replay; what comes back is the actor, its config and metrics.
+    python -m mjx_assembly.checkpointing export runs/gpu_guided "$OUT/gpu_guided_policy"
+    cp -r runs/gpu_guided/eval "$OUT/gpu_guided_policy/" 2>/dev/null; ls -la "$OUT/gpu_guided_policy"
+    ;;
+  *) echo "unknown stage $1"; exit 2 ;;
+esac
