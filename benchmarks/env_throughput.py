@@ -2,9 +2,12 @@
 
     python benchmarks/env_throughput.py --envs 256 1024 4096 16384 --task square --steps 20
 
-Both loops run ``--steps`` env steps inside one jitted ``lax.scan`` (no host round trips); the raw
-loop does the same number of ``mjx.step`` substeps with a constant servo target, so the difference is
-the env's own work (action scaling, servo ramp, FK, rewards, collision test, auto-reset).
+All loops run ``--steps`` env steps inside one jitted ``lax.scan`` (no host round trips). Two raw
+baselines do the same number of ``mjx.step`` substeps: *still* holds the servo target constant (the
+arm rests, so MJX's solver converges in few iterations), *moving* drives the servos with the same
+random 3° increments and linear ramp as the env. The env's overhead is measured against *moving*:
+the difference is the env's own work (FK, rewards, collision test, observations, auto-reset), not
+the physics of a moving arm.
 Timing: compile once, warm up once, then the median of ``--repeats`` timed calls.
 """
 
@@ -20,6 +23,7 @@ import jax.numpy as jnp
 from mujoco import mjx
 
 from mjx_assembly import make_env
+from mjx_assembly.env import full_float32
 
 
 def _time(fn, *args, repeats: int):
@@ -50,23 +54,52 @@ def bench(task: str, num_envs: int, steps: int, repeats: int) -> dict:
         state, _ = jax.lax.scan(body, state, jax.random.split(key, steps))
         return state
 
+    # The raw loops trace full-float32 matmuls like the env (env.full_float32): TF32 physics is
+    # faster on a GPU but wrong for this task, so it is no baseline.
     @jax.jit
+    @full_float32
     def raw_loop(data):
         def body(d, _):
             return jax.vmap(mjx.step, in_axes=(None, 0))(env.mjx_model, d), None
         data, _ = jax.lax.scan(body, data, None, length=steps * substeps)
         return data
 
+    lower, upper = env.joint_range[:, 0], env.joint_range[:, 1]
+    act_ids = jnp.asarray(env._actuator_ids)
+    fractions = jnp.arange(1, substeps + 1, dtype=jnp.float32) / substeps
+
+    @jax.jit
+    @full_float32
+    def raw_moving_loop(data, target, key):
+        def env_step(carry, k):
+            d, prev = carry
+            action = jax.random.uniform(k, (num_envs, 6), minval=-1.0, maxval=1.0)
+            new = jnp.clip(prev + action * env.config.max_joint_step, lower, upper)
+
+            def sub(d, f):
+                ctrl = prev + f * (new - prev)
+                d = d.replace(ctrl=d.ctrl.at[:, act_ids].set(ctrl))
+                return jax.vmap(mjx.step, in_axes=(None, 0))(env.mjx_model, d), None
+
+            d, _ = jax.lax.scan(sub, d, fractions)
+            return (d, new), None
+        (data, target), _ = jax.lax.scan(env_step, (data, target), jax.random.split(key, steps))
+        return data
+
     env_compile, env_time = _time(env_loop, state, jax.random.PRNGKey(1), repeats=repeats)
     raw_compile, raw_time = _time(raw_loop, state.data, repeats=repeats)
+    moving_compile, moving_time = _time(raw_moving_loop, state.data, state.info["target"],
+                                        jax.random.PRNGKey(1), repeats=repeats)
     env_sps = num_envs * steps / env_time
     raw_sps = num_envs * steps / raw_time
+    moving_sps = num_envs * steps / moving_time
     return {
         "task": task, "num_envs": num_envs, "substeps": substeps,
         "env_steps_per_s": env_sps, "env_physics_steps_per_s": env_sps * substeps,
         "raw_env_steps_per_s": raw_sps, "raw_physics_steps_per_s": raw_sps * substeps,
-        "env_overhead_pct": 100.0 * (env_time / raw_time - 1.0),
-        "env_compile_s": env_compile, "raw_compile_s": raw_compile,
+        "raw_moving_physics_steps_per_s": moving_sps * substeps,
+        "env_overhead_pct": 100.0 * (env_time / moving_time - 1.0),
+        "env_compile_s": env_compile, "raw_compile_s": raw_compile, "raw_moving_compile_s": moving_compile,
     }
 
 
@@ -85,12 +118,14 @@ def main() -> None:
             row = bench(task, n, args.steps, args.repeats)
             rows.append(row)
             print(json.dumps(row), flush=True)
-    print("\n| task | envs | env steps/s | physics steps/s (env) | raw mjx physics steps/s | env overhead | compile env / raw (s) |")
-    print("|---|---|---|---|---|---|---|")
+    print("\n| task | envs | env steps/s | physics steps/s (env) | raw mjx, moving | raw mjx, still | "
+          "env overhead vs moving | compile env / moving / still (s) |")
+    print("|---|---|---|---|---|---|---|---|")
     for r in rows:
         print(f"| {r['task']} | {r['num_envs']} | {r['env_steps_per_s']:,.0f} | {r['env_physics_steps_per_s']:,.0f} | "
-              f"{r['raw_physics_steps_per_s']:,.0f} | {r['env_overhead_pct']:+.1f}% | "
-              f"{r['env_compile_s']:.1f} / {r['raw_compile_s']:.1f} |")
+              f"{r['raw_moving_physics_steps_per_s']:,.0f} | {r['raw_physics_steps_per_s']:,.0f} | "
+              f"{r['env_overhead_pct']:+.1f}% | {r['env_compile_s']:.1f} / {r['raw_moving_compile_s']:.1f} / "
+              f"{r['raw_compile_s']:.1f} |")
     if args.json:
         with open(args.json, "w") as f:
             json.dump(rows, f, indent=1)

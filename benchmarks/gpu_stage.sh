@@ -40,5 +40,15 @@ case "$1" in
     python -m mjx_assembly.checkpointing export runs/gpu_guided "$OUT/gpu_guided_policy"
     cp -r runs/gpu_guided/eval "$OUT/gpu_guided_policy/" 2>/dev/null; ls -la "$OUT/gpu_guided_policy"
     ;;
+  learn_kin)
+    # Train on the kinematic toy (rigid walls, no dynamics: far more updates per second) with the
+    # hole pose randomized, then test on MJX contact physics in all four experiments (Table 6).
+    # A toy-trained actor transferred to MJX on the CPU (benchmarks/LEVERS_CPU.md, run H).
+    step guided_kin ${LEARN_SECONDS:-360} python train.py --preset gpu_guided --backend kinematic --task ${TASK:-square} \
+      --experiment 4 --out runs/gpu_kin_${TASK:-square} --checkpoint-every 10 --no-progress ${RESUME:+--resume}
+    python -m mjx_assembly.checkpointing export runs/gpu_kin_${TASK:-square} "$OUT/gpu_kin_${TASK:-square}_policy"
+    step guided_kin_eval 150 python eval.py --checkpoint "$OUT/gpu_kin_${TASK:-square}_policy" --backend mjx \
+      --experiment all --trials 256 --out "$OUT/gpu_kin_${TASK:-square}_policy/eval_mjx"
+    ;;
   *) echo "unknown stage $1"; exit 2 ;;
 esac
