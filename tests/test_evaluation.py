@@ -257,3 +257,18 @@ def test_eval_env_config_follows_the_experiments():
     assert c3.start_noise == 0.0 and c3.hole_tilt_range == 0.0  # the paper's test conditions
     assert c3.obs_joint_angles  # what the policy observes stays as trained
     assert ev.eval_env_config(base, 2, paper_conditions=False).start_noise == 0.1
+
+
+SHIPPED = os.path.join(ROOT, "checkpoints", "dmddpg_square")
+
+
+@pytest.mark.parametrize("backend", ["kinematic", pytest.param("mjx", marks=pytest.mark.slow)])
+def test_shipped_square_policy_still_assembles(backend, tmp_path, capsys):
+    """The actor in checkpoints/ must keep working with this version of the env (observation
+    layout, action mapping, physics): it assembled the square hole on MJX when it was shipped."""
+    out = tmp_path / "eval"
+    assert _eval_py().main(["--checkpoint", SHIPPED, "--backend", backend, "--trials", "1",
+                          "--out", str(out)]) == 0
+    rows = list(csv.DictReader(open(out / "trials.csv")))
+    assert [r["outcome"] for r in rows] == ["success"], rows
+    assert float(rows[0]["time_s"]) < 20.0
