@@ -93,6 +93,12 @@ class EnvConfig:
     the hole frame, in m and as tanh(x / 5 mm); agent 2 the rotation error vector in the hole frame,
     in rad and as tanh(ω / 3°). The fine copies resolve the sub-millimetre scale of the task."""
 
+    obs_fine_position: float = 0.005
+    """Scale of the fine position copy, tanh(x / scale), m (with ``obs_relative_pose``)."""
+
+    obs_fine_angle: float = math.radians(3.0)
+    """Scale of the fine rotation copy, tanh(ω / scale), rad (with ``obs_relative_pose``)."""
+
     # --- rewards (Eq 21-30) ---
     success_reward: float = 100.0
     """r_vc of Eq 21."""
@@ -210,7 +216,8 @@ class EnvConfig:
             raise ConfigError("success_depth must not exceed hole_depth")
         if self.action_space not in ("joint", "cartesian"):
             raise ConfigError(f"action_space must be 'joint' or 'cartesian', got {self.action_space!r}")
-        _positive(self, "max_translation_step", "max_rotation_step", "cartesian_damping")
+        _positive(self, "max_translation_step", "max_rotation_step", "cartesian_damping",
+                  "obs_fine_position", "obs_fine_angle")
         if self.max_translation_step > 0.05 or self.max_rotation_step > math.radians(10):
             raise ConfigError("max_translation_step above 50 mm or max_rotation_step above 10° per "
                               "step is outside the task's safety model")

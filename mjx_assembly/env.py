@@ -34,8 +34,6 @@ from mjx_assembly.config import EnvConfig
 _RAMP_FRACTION = 1.0
 
 AGENT_ACTION_INDICES = ((0, 1, 2), (3, 4, 5))
-_FINE_POSITION = 0.005   # m
-_FINE_ANGLE = math.radians(3.0)
 
 
 def full_float32(fn):
@@ -144,8 +142,8 @@ class AssemblyEnv:
             # The task is decided at 0.4 mm and 1°, far below the metre and radian scale of the
             # other inputs: the *_fine copies saturate at a few mm / degrees to resolve them.
             rot_err = hole_rot.T @ kinematics.rotation_error_vector(tip_rot, hole_rot)
-            parts += [geo.tip_in_hole, jnp.tanh(geo.tip_in_hole / _FINE_POSITION),
-                      rot_err, jnp.tanh(rot_err / _FINE_ANGLE)]
+            parts += [geo.tip_in_hole, jnp.tanh(geo.tip_in_hole / self.config.obs_fine_position),
+                      rot_err, jnp.tanh(rot_err / self.config.obs_fine_angle)]
         return jnp.concatenate(parts).astype(jnp.float32)
 
     # ------------------------------------------------------------------ reset
