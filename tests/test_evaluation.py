@@ -259,16 +259,17 @@ def test_eval_env_config_follows_the_experiments():
     assert ev.eval_env_config(base, 2, paper_conditions=False).start_noise == 0.1
 
 
-SHIPPED = os.path.join(ROOT, "checkpoints", "dmddpg_square")
+SHIPPED = ("dmddpg_square", "dmddpg_round")
 
 
 @pytest.mark.parametrize("backend", ["kinematic", pytest.param("mjx", marks=pytest.mark.slow)])
-def test_shipped_square_policy_still_assembles(backend, tmp_path, capsys):
-    """The actor in checkpoints/ must keep working with this version of the env (observation
-    layout, action mapping, physics): it assembled the square hole on MJX when it was shipped."""
+@pytest.mark.parametrize("name", SHIPPED)
+def test_shipped_policies_still_assemble(name, backend, tmp_path):
+    """The actors in checkpoints/ must keep working with this version of the env (observation
+    layout, action mapping, physics): each assembled its hole on MJX when it was shipped."""
     out = tmp_path / "eval"
-    assert _eval_py().main(["--checkpoint", SHIPPED, "--backend", backend, "--trials", "1",
-                          "--out", str(out)]) == 0
+    assert _eval_py().main(["--checkpoint", os.path.join(ROOT, "checkpoints", name), "--backend", backend,
+                            "--trials", "1", "--out", str(out)]) == 0
     rows = list(csv.DictReader(open(out / "trials.csv")))
     assert [r["outcome"] for r in rows] == ["success"], rows
     assert float(rows[0]["time_s"]) < 20.0
