@@ -65,8 +65,6 @@ def bench(task: str, num_envs: int, steps: int, repeats: int) -> dict:
         return data
 
     lower, upper = env.joint_range[:, 0], env.joint_range[:, 1]
-    act_ids = jnp.asarray(env._actuator_ids)
-    fractions = jnp.arange(1, substeps + 1, dtype=jnp.float32) / substeps
 
     @jax.jit
     @full_float32
@@ -75,14 +73,8 @@ def bench(task: str, num_envs: int, steps: int, repeats: int) -> dict:
             d, prev = carry
             action = jax.random.uniform(k, (num_envs, 6), minval=-1.0, maxval=1.0)
             new = jnp.clip(prev + action * env.config.max_joint_step, lower, upper)
-
-            def sub(d, f):
-                ctrl = prev + f * (new - prev)
-                d = d.replace(ctrl=d.ctrl.at[:, act_ids].set(ctrl))
-                return jax.vmap(mjx.step, in_axes=(None, 0))(env.mjx_model, d), None
-
-            d, _ = jax.lax.scan(sub, d, fractions)
-            return (d, new), None
+            # The env's own servo ramp and substeps, without anything else of its step.
+            return (jax.vmap(env._physics)(d, prev, new), new), None
         (data, target), _ = jax.lax.scan(env_step, (data, target), jax.random.split(key, steps))
         return data
 

@@ -44,11 +44,12 @@ case "$1" in
     # Train on the kinematic toy (rigid walls, no dynamics: far more updates per second) with the
     # hole pose randomized, then test on MJX contact physics in all four experiments (Table 6).
     # A toy-trained actor transferred to MJX on the CPU (benchmarks/LEVERS_CPU.md, run H).
-    step guided_kin ${LEARN_SECONDS:-360} python train.py --preset gpu_guided --backend kinematic --task ${TASK:-square} \
-      --experiment 4 --out runs/gpu_kin_${TASK:-square} --checkpoint-every 10 --no-progress ${RESUME:+--resume}
-    python -m mjx_assembly.checkpointing export runs/gpu_kin_${TASK:-square} "$OUT/gpu_kin_${TASK:-square}_policy"
-    step guided_kin_eval 150 python eval.py --checkpoint "$OUT/gpu_kin_${TASK:-square}_policy" --backend mjx \
-      --experiment all --trials 256 --out "$OUT/gpu_kin_${TASK:-square}_policy/eval_mjx"
+    task=${TASK:-square}; policy="$OUT/gpu_kin_${task}_policy"
+    step guided_kin ${LEARN_SECONDS:-360} python train.py --preset gpu_guided --backend kinematic --task "$task" \
+      --experiment 4 --out "runs/gpu_kin_$task" --checkpoint-every 10 --no-progress ${RESUME:+--resume}
+    python -m mjx_assembly.checkpointing export "runs/gpu_kin_$task" "$policy"
+    step guided_kin_eval 150 python eval.py --checkpoint "$policy" --backend mjx \
+      --experiment all --trials 256 --out "$policy/eval_mjx"
     ;;
   *) echo "unknown stage $1"; exit 2 ;;
 esac

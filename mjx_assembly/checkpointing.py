@@ -109,12 +109,11 @@ def export_policy(run_dir: str, out_dir: str, step: int | None = None) -> int:
 
     import numpy as np
 
-    from mjx_assembly.evaluation import load_run
+    from mjx_assembly.evaluation import load_run, read_run_config
 
     run = load_run(run_dir, step)
     os.makedirs(out_dir, exist_ok=True)
-    with open(os.path.join(run_dir, "config.json")) as f:
-        config = json.load(f)
+    config = read_run_config(run_dir)
     with open(os.path.join(out_dir, "config.json"), "w") as f:
         json.dump({**config, "exported_from": {"run_dir": os.path.normpath(run_dir), "step": run.step}},
                   f, indent=1)

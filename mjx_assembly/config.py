@@ -32,7 +32,7 @@ class EnvConfig:
     kinematic_walls: bool = True
     """'kinematic' only: any overlap of the shaft with the hole's walls, rim or bottom ends the
     episode as a collision (R_F, Eq 22), tested on the shaft's corners (square) or rim (round) at
-    its tip face and where it crosses the entrance plane. In MJX such contact trips the 50 N/s
+    its tip face and where its edges cross the top of the straight wall. In MJX such contact trips the 50 N/s
     F/T test at once, so without this a toy-trained policy that brushes a wall with 0.38 mm of its
     0.4 mm gap succeeds in the toy and collides on the real env (measured, benchmarks/LEVERS_CPU.md).
     False: the shaft passes through the walls (only the tip's pose at the success depth counts)."""
@@ -90,8 +90,8 @@ class EnvConfig:
 
     obs_relative_pose: bool = False
     """Append the tip pose relative to the hole (not in the paper): agent 1 gets the tip position in
-    the hole frame, in m and as tanh(x / 5 mm); agent 2 the rotation error vector in the hole frame,
-    in rad and as tanh(ω / 3°). The fine copies resolve the sub-millimetre scale of the task."""
+    the hole frame, in m and as tanh(x / ``obs_fine_position``); agent 2 the rotation error vector
+    in the hole frame, in rad and as tanh(ω / ``obs_fine_angle``). The fine copies resolve the sub-millimetre scale of the task."""
 
     obs_fine_position: float = 0.005
     """Scale of the fine position copy, tanh(x / scale), m (with ``obs_relative_pose``)."""
@@ -201,7 +201,8 @@ class EnvConfig:
             raise ConfigError(f"backend must be one of {BACKENDS}, got {self.backend!r}")
         _positive(self, "clearance", "hole_depth", "control_dt", "physics_dt", "max_joint_step",
                   "sigma", "position_tolerance", "angle_tolerance", "success_depth",
-                  "force_rate_limit", "torque_rate_limit", "workspace_radius")
+                  "force_rate_limit", "torque_rate_limit", "workspace_radius", "max_translation_step",
+                  "max_rotation_step", "cartesian_damping", "obs_fine_position", "obs_fine_angle")
         if self.shaft_width is not None and self.shaft_width <= 0:
             raise ConfigError(f"shaft_width must be > 0, got {self.shaft_width}")
         if self.physics_dt > self.control_dt:
@@ -216,8 +217,6 @@ class EnvConfig:
             raise ConfigError("success_depth must not exceed hole_depth")
         if self.action_space not in ("joint", "cartesian"):
             raise ConfigError(f"action_space must be 'joint' or 'cartesian', got {self.action_space!r}")
-        _positive(self, "max_translation_step", "max_rotation_step", "cartesian_damping",
-                  "obs_fine_position", "obs_fine_angle")
         if self.max_translation_step > 0.05 or self.max_rotation_step > math.radians(10):
             raise ConfigError("max_translation_step above 50 mm or max_rotation_step above 10° per "
                               "step is outside the task's safety model")

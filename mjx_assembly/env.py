@@ -85,6 +85,9 @@ class AssemblyEnv:
         self._qpos_adr = np.array([m.jnt_qposadr[m.joint(n).id] for n in scene.JOINT_NAMES])
         self._qvel_adr = np.array([m.jnt_dofadr[m.joint(n).id] for n in scene.JOINT_NAMES])
         self._actuator_ids = np.array([m.actuator(n).id for n in scene.ACTUATOR_NAMES])
+        # Cartesian action units: tip translation (m) for agent 1, rotation (rad) for agent 2.
+        self._twist_per_action = np.array([config.max_translation_step] * 3
+                                          + [config.max_rotation_step] * 3, np.float32)
         self._mocap_id = int(m.body_mocapid[m.body("hole").id])
         self._shaft_body = m.body("shaft").id
         self._shaft_root = int(m.body_rootid[self._shaft_body])
@@ -259,8 +262,7 @@ class AssemblyEnv:
         c = self.config
         if c.action_space == "joint":
             return action * c.max_joint_step
-        limits = jnp.concatenate([jnp.full(3, c.max_translation_step), jnp.full(3, c.max_rotation_step)])
-        twist_hole = action * limits
+        twist_hole = action * self._twist_per_action
         twist = jnp.concatenate([hole_rot @ twist_hole[:3], hole_rot @ twist_hole[3:]])
         return _limited_joint_step(twist, target, c.cartesian_damping, c.max_joint_step)
 
@@ -274,8 +276,7 @@ class AssemblyEnv:
             damping = c.cartesian_damping if damping is None else damping
             return jnp.clip(_limited_joint_step(twist, target, damping, c.max_joint_step)
                             / c.max_joint_step, -1.0, 1.0)
-        limits = jnp.concatenate([jnp.full(3, c.max_translation_step), jnp.full(3, c.max_rotation_step)])
-        action = jnp.concatenate([hole_rot.T @ twist[:3], hole_rot.T @ twist[3:]]) / limits
+        action = jnp.concatenate([hole_rot.T @ twist[:3], hole_rot.T @ twist[3:]]) / self._twist_per_action
         # Shrink the whole twist into the box rather than clipping each axis, so it keeps pointing
         # at the goal; the joint limit may shrink it further inside the env.
         return action * jnp.minimum(1.0, 1.0 / (jnp.max(jnp.abs(action)) + 1e-12))
