@@ -104,6 +104,10 @@ def build_parser() -> OneLineParser:
                    help="continue the run in --out from its latest checkpoint, with its stored config")
     p.add_argument("--max-chunks", type=int, default=None,
                    help="stop after this many chunks in total (resumable sessions; tests)")
+    p.add_argument("--max-seconds", type=float, default=None,
+                   help="stop after the chunk that passes this many seconds of training in this "
+                        "invocation (compile not counted) and save a checkpoint: fits a run into a "
+                        "time-limited session, to be continued with --resume")
     p.add_argument("--no-tensorboard", action="store_true", help="do not write TensorBoard events")
     p.add_argument("--devices", type=int, default=None, metavar="N",
                    help="data-parallel over the first N devices: envs, replay and each update's batch "
@@ -158,6 +162,8 @@ def resolve(argv: list[str] | None = None):
         given["env_overrides"] = _parse_env_overrides(parser, args.env)
     if args.max_chunks is not None and args.max_chunks < 1:
         parser.error(f"--max-chunks must be >= 1, got {args.max_chunks}")
+    if args.max_seconds is not None and not args.max_seconds > 0:
+        parser.error(f"--max-seconds must be > 0, got {args.max_seconds}")
 
     if args.resume:
         if args.out is None:
@@ -265,7 +271,11 @@ def main(argv: list[str] | None = None) -> int:
                         enabled=not args.no_progress)
     start = time.time()
     try:
-        while done_episodes < config.total_episodes and (args.max_chunks is None or chunk < args.max_chunks):
+        def out_of_time() -> bool:
+            return args.max_seconds is not None and time.time() - start >= args.max_seconds
+
+        while (done_episodes < config.total_episodes and not out_of_time()
+               and (args.max_chunks is None or chunk < args.max_chunks)):
             t0 = time.time()
             state, metrics = compiled(state)
             row = chunk_row(metrics)  # blocks until the chunk is done

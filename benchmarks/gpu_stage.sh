@@ -4,6 +4,15 @@
 # (the lent machine has no mujoco: the caller installs the carried wheels first, see RESULTS.md).
 set -u
 OUT=${OUT:-/tmp/out}; mkdir -p "$OUT"
+# The device returns at most 8 files, two folders deep: everything a stage writes is packed into
+# one archive at exit ($OUT/STAGE[_TASK].tgz), whatever the stage's outcome.
+pack() {
+  local name=$1${TASK:+_$TASK}
+  (cd "$OUT" && tar czf "/tmp/$name.tgz" --exclude='*.tgz' . && find . -mindepth 1 ! -name '*.tgz' -delete \
+    && mv "/tmp/$name.tgz" "$OUT/") || echo "packing $OUT failed"
+  ls -la "$OUT"
+}
+trap 'pack "$1"' EXIT
 export PYTHONUNBUFFERED=1
 # Compiles dominate short calls; the cache lives in the (ignored) repo folder, which a warm
 # machine keeps between calls.
@@ -33,8 +42,9 @@ case "$1" in
     step scaling 260 python benchmarks/scaling.py --json "$OUT/scaling.json"
     ;;
   learn)
-    step guided ${LEARN_SECONDS:-420} python train.py --preset gpu_guided --task square --out runs/gpu_guided \
-      --checkpoint-every 5 --no-progress ${RESUME:+--resume}
+    secs=${LEARN_SECONDS:-360}
+    step guided $((secs + 120)) python train.py --preset gpu_guided --task square --out runs/gpu_guided \
+      --checkpoint-every 5 --no-progress --max-seconds "$secs" ${RESUME:+--resume} ${EXTRA:-}
     step guided_eval 120 python eval.py --checkpoint runs/gpu_guided --trials 1024 --out runs/gpu_guided/eval
     # The run directory holds GiBs of replay; what comes back is the actor, its config and metrics.
     python -m mjx_assembly.checkpointing export runs/gpu_guided "$OUT/gpu_guided_policy"
@@ -45,11 +55,14 @@ case "$1" in
     # hole pose randomized, then test on MJX contact physics in all four experiments (Table 6).
     # A toy-trained actor transferred to MJX on the CPU (benchmarks/LEVERS_CPU.md, run H).
     task=${TASK:-square}; policy="$OUT/gpu_kin_${task}_policy"
-    step guided_kin ${LEARN_SECONDS:-360} python train.py --preset gpu_guided --backend kinematic --task "$task" \
-      --experiment 4 --out "runs/gpu_kin_$task" --checkpoint-every 10 --no-progress ${RESUME:+--resume}
+    # --max-seconds ends training cleanly after a chunk (with a checkpoint); the timeout is a backstop.
+    secs=${LEARN_SECONDS:-300}
+    step guided_kin $((secs + 120)) python train.py --preset gpu_guided --backend kinematic --task "$task" \
+      --experiment 4 --out "runs/gpu_kin_$task" --checkpoint-every 20 --no-progress --max-seconds "$secs" \
+      ${RESUME:+--resume} ${EXTRA:-}
     python -m mjx_assembly.checkpointing export "runs/gpu_kin_$task" "$policy"
-    step guided_kin_eval 150 python eval.py --checkpoint "$policy" --backend mjx \
-      --experiment all --trials 256 --out "$policy/eval_mjx"
+    step guided_kin_eval ${EVAL_SECONDS:-240} python eval.py --checkpoint "$policy" --backend mjx \
+      --experiment all --trials ${TRIALS:-256} --out "$policy/eval_mjx"
     ;;
   *) echo "unknown stage $1"; exit 2 ;;
 esac

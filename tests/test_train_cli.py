@@ -48,6 +48,7 @@ def _error_lines(stderr: str) -> list[str]:
     (["--env", "no_such_field=1"], "--env"),
     (["--frobnicate"], "--frobnicate"),
     (["--resume"], "--resume"),
+    (["--max-seconds", "0"], "--max-seconds"),
 ])
 def test_bad_flag_exits_2_with_one_line(args, name, capsys):
     """In-process (a subprocess per case costs seconds of imports); the exit code is SystemExit's."""
@@ -131,6 +132,17 @@ def test_resume_after_kill_drops_rows_past_the_checkpoint(tmp_path, jax_cache):
     with open(os.path.join(out, "metrics.jsonl")) as f:
         chunks = [json.loads(l)["chunk"] for l in f]
     assert chunks == [1, 2, 3]
+
+
+def test_max_seconds_stops_after_a_chunk_with_a_checkpoint(tmp_path, jax_cache):
+    """A time budget shorter than one chunk ends the run after that chunk, checkpointed, exit 0."""
+    out = str(tmp_path / "run")
+    proc = _run(TINY + ["--seed", "4", "--out", out, "--max-seconds", "1e-3", "--max-chunks", "5"],
+                jax_cache)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    with open(os.path.join(out, "metrics.jsonl")) as f:
+        assert [json.loads(l)["chunk"] for l in f] == [1]
+    assert os.listdir(os.path.join(out, "checkpoints")) == ["1"]
 
 
 @pytest.mark.slow
