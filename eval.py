@@ -127,6 +127,9 @@ def main(argv: list[str] | None = None) -> int:
 
     for job in jobs:
         for task in job["tasks"]:
+            # One env and one compiled rollout per policy serve every experiment of this task: the
+            # experiments differ only in the hole poses drawn (evaluation.sample_holes).
+            rollout_env, compiled = None, {}
             for e in experiments:
                 try:
                     env_cfg = ev.eval_env_config(job["base"], e, task=task,
@@ -135,8 +138,9 @@ def main(argv: list[str] | None = None) -> int:
                 except ConfigError as err:
                     sys.stderr.write(f"eval.py: error: {job['label']}: {err}\n")
                     return 2
+                rollout_env = rollout_env or env
                 t0 = time.time()
-                records, policy = _evaluate(job, env, eval_config, ev)
+                records, policy = _evaluate(job, rollout_env, env, eval_config, ev, compiled)
                 summary = ev.summarize(records, env_cfg.control_dt)
                 result = {"label": job["label"], "policy": job["kind"], "run": job["run_dir"],
                           "checkpoint_step": job["step"], "task": task, "experiment": e,
@@ -148,7 +152,7 @@ def main(argv: list[str] | None = None) -> int:
                 print(f"eval.py: {job['label']} on {task}, experiment {e}: "
                       f"{summary['successes']}/{summary['trials']} succeeded "
                       f"({time.time() - t0:.1f} s)", flush=True)
-                if video_job is None:
+                if video_job is None:  # the video rolls out its own env of this experiment
                     video_job = (env, policy, job["label"], task, e)
 
     meta = {"command": "python eval.py " + " ".join(argv if argv is not None else sys.argv[1:]),
@@ -229,18 +233,26 @@ def _tasks(requested: str | None, own: str) -> list[str]:
     return ["round", "square"] if requested == "both" else [requested]
 
 
-def _evaluate(job: dict, env, eval_config, ev):
-    """Records of one job on one env: the expert, or each seed of a run (pooled, seed-tagged)."""
+def _evaluate(job: dict, env, hole_env, eval_config, ev, compiled: dict):
+    """Records of one job: the expert, or each seed of a run (pooled, seed-tagged), rolled out on
+    ``env`` with hole poses from ``hole_env``'s experiment. ``compiled`` caches, per seed, the
+    policy and its compiled rollout on ``env`` for the next experiment."""
     import numpy as np
 
+    def run(seed):
+        if seed not in compiled:
+            policy = ev.expert_policy(env) if seed is None else job["run"].policy(seed)
+            max_steps = eval_config.max_steps or env.config.max_episode_steps
+            compiled[seed] = policy, ev.make_rollout(env, policy, max_steps, eval_config.chunk_steps)
+        policy, rollout = compiled[seed]
+        return ev.evaluate_policy(env, policy, eval_config, hole_env=hole_env, compiled=rollout), policy
+
     if job["kind"] == "expert":
-        policy = ev.expert_policy(env)
-        return ev.evaluate_policy(env, policy, eval_config), policy
+        return run(None)
     parts, first = [], None
     for s in job["seeds"]:
-        policy = job["run"].policy(s)
+        records, policy = run(s)
         first = first or policy
-        records = ev.evaluate_policy(env, policy, eval_config)
         records["seed"] = np.full(records["success"].shape, s)
         parts.append(records)
     return {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}, first

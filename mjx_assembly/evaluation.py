@@ -122,8 +122,22 @@ def _reward_terms(env) -> list[str]:
     return [f"reward/{t}" for t in rewards.REWARD_TERMS]
 
 
+def sample_holes(env, keys: jax.Array) -> tuple[jax.Array, jax.Array]:
+    """The hole poses ``env.reset(keys)`` would draw (``[N, 3]`` positions, ``[N, 4]`` quaternions).
+
+    Drawn apart from the rollout so that one compiled rollout serves every experiment: the
+    experiments differ only in the range of these poses (Sec 5.3), and the physics model does not
+    depend on them (the hole is a mocap body placed per state).
+    """
+    def one(key):
+        return env.sample_hole(jax.random.split(key)[1])
+
+    return jax.jit(jax.vmap(one))(keys)
+
+
 def make_rollout(env, policy: Policy, max_steps: int, chunk_steps: int, record: bool = False):
-    """``(init(keys) -> carry, run_chunk(carry) -> (carry, trace))``, both jitted and batched.
+    """``(init(keys, hole_pos, hole_quat) -> carry, run_chunk(carry) -> (carry, trace))``, both
+    jitted and batched over trials (hole poses from :func:`sample_holes`).
 
     ``carry = (env_states, records)``. ``records`` per trial: ``active`` (first episode still
     running), the outcome flags, ``length`` (steps of the first episode), ``return``, the sum of each
@@ -133,8 +147,10 @@ def make_rollout(env, policy: Policy, max_steps: int, chunk_steps: int, record: 
     """
     terms = _reward_terms(env)
 
-    def init_one(key):
-        state = env.reset(key)
+    def init_one(key, hole_pos, hole_quat):
+        # The same key split as env.reset, so a pose from sample_holes(env, keys) gives env.reset(keys).
+        key, _ = jax.random.split(key)
+        state = env.reset_with_hole(key, hole_pos, hole_quat)
         zero = jnp.zeros((), jnp.float32)
         rec = {
             "active": jnp.ones((), bool),
@@ -213,14 +229,15 @@ def make_rollout(env, policy: Policy, max_steps: int, chunk_steps: int, record: 
 
 
 def rollout(env, policy: Policy, keys: jax.Array, max_steps: int, chunk_steps: int = 25,
-            record: bool = False, compiled=None) -> tuple[dict[str, np.ndarray], dict | None]:
+            record: bool = False, compiled=None, hole_env=None) -> tuple[dict[str, np.ndarray], dict | None]:
     """Run every trial's first episode; per-trial records (numpy) and, with ``record``, traces.
 
     Traces are ``[trials, steps, ...]`` arrays plus ``live[trials, steps]`` (the step belongs to
-    the trial's first episode). ``compiled`` reuses a ``make_rollout`` pair across calls.
+    the trial's first episode). ``compiled`` reuses a ``make_rollout`` pair across calls; hole
+    poses come from ``hole_env`` (another experiment's env of the same task), else from ``env``.
     """
     init, run_chunk = compiled or make_rollout(env, policy, max_steps, chunk_steps, record)
-    carry = init(keys)
+    carry = init(keys, *sample_holes(hole_env or env, keys))
     traces = []
     steps = 0
     while steps < max_steps:
@@ -240,19 +257,26 @@ def rollout(env, policy: Policy, keys: jax.Array, max_steps: int, chunk_steps: i
     return records, joined
 
 
-def evaluate_policy(env, policy: Policy, config: EvalConfig) -> dict[str, np.ndarray]:
-    """Per-trial records of ``config.trials`` trials (batched by ``config.batch_trials``)."""
+def evaluate_policy(env, policy: Policy, config: EvalConfig, hole_env=None,
+                    compiled=None) -> dict[str, np.ndarray]:
+    """Per-trial records of ``config.trials`` trials (batched by ``config.batch_trials``).
+
+    ``hole_env``: draw the hole poses from this env's experiment instead of ``env``'s, so the
+    rollout compiled for ``env`` (pass it back as ``compiled``, from :func:`make_rollout`) runs
+    every experiment: four experiments cost one compile instead of four.
+    """
     max_steps = config.max_steps or env.config.max_episode_steps
     keys = jax.random.split(jax.random.PRNGKey(config.seed), config.trials)
     batch = min(config.batch_trials or config.trials, config.trials)
-    compiled = make_rollout(env, policy, max_steps, config.chunk_steps)
+    compiled = compiled or make_rollout(env, policy, max_steps, config.chunk_steps)
     parts = []
     for start in range(0, config.trials, batch):
         chunk = keys[start:start + batch]
         pad = batch - chunk.shape[0]
         if pad:  # one compiled shape: pad the last batch with repeats, dropped below
             chunk = jnp.concatenate([chunk, jnp.repeat(chunk[-1:], pad, axis=0)])
-        records, _ = rollout(env, policy, chunk, max_steps, config.chunk_steps, compiled=compiled)
+        records, _ = rollout(env, policy, chunk, max_steps, config.chunk_steps, compiled=compiled,
+                             hole_env=hole_env)
         parts.append({k: v[:batch - pad] for k, v in records.items()})
     return {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}
 
