@@ -50,6 +50,22 @@ def test_expert_success_rate_reproduced_kinematic(experiment, task):
         assert np.ptp(records["hole_x"]) > 0 and np.abs(records["hole_x"]).max() <= 0.1 + 1e-6
 
 
+def test_one_compiled_rollout_serves_another_experiment():
+    """Experiment 4's trials on experiment 1's env and compiled rollout, with experiment 4's hole
+    poses, equal the trials run on experiment 4's own env (what eval.py relies on to compile once)."""
+    from mjx_assembly import make_env
+
+    config = ev.EvalConfig(trials=3)
+    env_1 = make_env("round", config=ev.eval_env_config(EnvConfig(task="round", backend="kinematic"), 1))
+    env_4, own, _ = _expert_eval(4, "round", trials=3)
+    policy = ev.expert_policy(env_1)
+    compiled = ev.make_rollout(env_1, policy, env_1.config.max_episode_steps, config.chunk_steps)
+    shared = ev.evaluate_policy(env_1, policy, config, hole_env=env_4, compiled=compiled)
+    assert np.ptp(shared["hole_x"]) > 0  # experiment 4's poses, not experiment 1's fixed one
+    for key in own:
+        np.testing.assert_allclose(shared[key], own[key], rtol=1e-5, atol=1e-6, err_msg=key)
+
+
 def test_step_limit_is_a_timeout():
     _, records, s = _expert_eval(1, trials=2, max_steps=10, chunk_steps=4)
     assert s["success_rate"] == 0.0 and s["timeout_rate"] == 1.0
