@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # One device call = one stage. Every step has its own timeout so a slow step still leaves the
-# others' logs under $OUT. Usage on the device: bash benchmarks/gpu_stage.sh STAGE
+# others' logs under $OUT. Usage on the device: bash benchmarks/gpu_stage.sh STAGE [STAGE...]
 # (the lent machine has no mujoco: the caller installs the carried wheels first, see RESULTS.md).
 set -u
 OUT=${OUT:-/tmp/out}; mkdir -p "$OUT"
@@ -12,7 +12,7 @@ pack() {
     && mv "/tmp/$name.tgz" "$OUT/") || echo "packing $OUT failed"
   ls -la "$OUT"
 }
-trap 'pack "$1"' EXIT
+trap 'pack "$(IFS=_; echo "$*")"' EXIT
 export PYTHONUNBUFFERED=1
 # Compiles dominate short calls; the cache lives in the (ignored) repo folder, which a warm
 # machine keeps between calls.
@@ -27,11 +27,11 @@ step() {  # step NAME SECONDS CMD...
   echo "=== $name rc=$rc in $((SECONDS - t0))s"
   grep -v '^Failed to import' "$OUT/$name.log" | tail -n 25
 }
-case "$1" in
+for stage in "$@"; do case "$stage" in
   env)
     nvidia-smi --query-gpu=name,memory.total,clocks.sm,clocks.max.sm,power.limit --format=csv > "$OUT/gpu.txt" 2>&1; cat "$OUT/gpu.txt"
     step env_square 300 python benchmarks/env_throughput.py --envs 1024 4096 16384 --task square --steps 10 --json "$OUT/env_square.json"
-    step env_round 200 python benchmarks/env_throughput.py --envs 4096 16384 --task round --steps 10 --json "$OUT/env_round.json"
+    [ -n "${ENV_ROUND:-}" ] && step env_round 200 python benchmarks/env_throughput.py --envs 4096 16384 --task round --steps 10 --json "$OUT/env_round.json"
     ;;
   expert)
     step expert 540 python eval.py --policy expert --task both --experiment all --trials 1024 --out "$OUT/expert"
@@ -64,5 +64,5 @@ case "$1" in
     step guided_kin_eval ${EVAL_SECONDS:-240} python eval.py --checkpoint "$policy" --backend mjx \
       --experiment all --trials ${TRIALS:-256} --out "$policy/eval_mjx"
     ;;
-  *) echo "unknown stage $1"; exit 2 ;;
-esac
+  *) echo "unknown stage $stage"; exit 2 ;;
+esac; done
