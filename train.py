@@ -38,6 +38,9 @@ CONFIG_FLAGS: dict[str, tuple[str, type, str]] = {
     "--gamma": ("gamma", float, "discount (paper: 0.99)"),
     "--tau": ("tau", float, "soft target update rate (paper: 0.01)"),
     "--exploration-noise": ("exploration_noise", float, "std of the exploration noise, action units"),
+    "--exploration-noise-min": ("exploration_noise_min", float,
+                                "spread the noise std over the learner envs, geometrically from this "
+                                "value to --exploration-noise (0: one std for all)"),
     "--noise-type": ("noise_type", str, "gaussian or ou (Ornstein-Uhlenbeck)"),
     "--warmup-steps": ("warmup_steps", int, "random-action transitions before learning starts"),
     "--replay-capacity": ("replay_capacity", int, "transitions held by the replay buffer"),

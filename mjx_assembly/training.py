@@ -126,6 +126,13 @@ class TrainConfig:
     """Std of the exploration process N in action units (an action of 1 is one max joint step);
     the paper does not give it."""
 
+    exploration_noise_min: float = 0.0
+    """With a value > 0, each learner env keeps its own noise std for the whole run, spaced
+    geometrically from this value to ``exploration_noise`` over the learner envs (as Ape-X spreads
+    epsilon over its actors): some envs explore widely while others stay near the deterministic
+    policy and collect the states a fraction of a millimetre off the hole's axis that one wide
+    scale collides out of at once. 0: every env uses ``exploration_noise`` (paper)."""
+
     noise_type: Literal["gaussian", "ou"] = "gaussian"
     """'gaussian': independent per step. 'ou': Ornstein-Uhlenbeck, reset at every episode start."""
 
@@ -232,6 +239,9 @@ class TrainConfig:
                      "local_critic_weight"):
             if getattr(self, name) < 0:
                 fail(f"{name} must be >= 0, got {getattr(self, name)}")
+        if not 0.0 <= self.exploration_noise_min <= self.exploration_noise:
+            fail(f"exploration_noise_min must lie in [0, exploration_noise = {self.exploration_noise}], "
+                 f"got {self.exploration_noise_min}")
         if not 0.0 <= self.ou_theta <= 1.0:
             fail(f"ou_theta must lie in [0, 1], got {self.ou_theta}")
         if self.noise_type not in ("gaussian", "ou"):
@@ -374,6 +384,7 @@ def make_train(config: TrainConfig, env, sample_fn: Callable = replay.sample
     # Static per-env roles: 1 for envs driven by the scripted expert, 0 for the learner's.
     expert_env = jnp.asarray(np.arange(num_envs) < config.num_expert_envs, jnp.float32)
     learner_env = 1.0 - expert_env
+    noise_scale = jnp.asarray(exploration_scales(config), jnp.float32)[:, None]
     if config.uses_expert:
         from mjx_assembly.expert import make_expert  # needs the real env (servo targets, hole pose)
 
@@ -413,9 +424,9 @@ def make_train(config: TrainConfig, env, sample_fn: Callable = replay.sample
         k_noise, k_rand, k_expert = jax.random.split(key, 3)
         eps = jax.random.normal(k_noise, (num_envs, action_size))
         if config.noise_type == "ou":
-            noise = ls.noise_state * (1.0 - config.ou_theta) + config.exploration_noise * eps
+            noise = ls.noise_state * (1.0 - config.ou_theta) + noise_scale * eps
         else:
-            noise = config.exploration_noise * eps
+            noise = noise_scale * eps
         action = jnp.clip(model.policy(ls.actor.params, obs) + noise, -1.0, 1.0)
         random_action = jax.random.uniform(k_rand, (num_envs, action_size), minval=-1.0, maxval=1.0)
         action = jnp.where(ls.counters.vector_steps < warmup, random_action, action)
@@ -533,6 +544,17 @@ def make_train(config: TrainConfig, env, sample_fn: Callable = replay.sample
 def seed_key(config: TrainConfig) -> jax.Array:
     """The root PRNG key of a run (raw uint32[2], so that orbax stores it as a plain array)."""
     return jax.random.PRNGKey(config.seed)
+
+
+def exploration_scales(config: TrainConfig) -> np.ndarray:
+    """Exploration noise std per env, ``[num_envs]``: ``exploration_noise`` everywhere, or with
+    ``exploration_noise_min`` a geometric spread over the learner envs (expert envs: unused, 0)."""
+    scales = np.full(config.num_envs, config.exploration_noise, np.float64)
+    first, learners = config.num_expert_envs, config.num_envs - config.num_expert_envs
+    scales[:first] = 0.0
+    if config.exploration_noise_min > 0 and learners > 1:
+        scales[first:] = np.geomspace(config.exploration_noise_min, config.exploration_noise, learners)
+    return scales
 
 
 def chunk_row(metrics: dict) -> dict:
