@@ -84,6 +84,22 @@ class EnvConfig:
     cartesian_damping: float = 1e-4
     """'cartesian' only: damped-least-squares regularisation of the Jacobian inverse (m², rad²)."""
 
+    fine_lateral_step: float = 0.0
+    """'cartesian' only: lateral tip translation per step at action ±1 near the hole, m; 0 keeps
+    ``max_translation_step`` everywhere (default). Near the hole means within
+    ``fine_lateral_radius`` of its axis and below ``fine_lateral_height`` above the entrance, ramping
+    back to the coarse scale over as much again. A deterministic actor's error is roughly a constant
+    fraction of an action unit: at 10 mm per unit, a clone that drifts 0.0035 units sideways moves
+    0.035 mm per step and meets the wall (0.4 mm) halfway down the bore (measured,
+    benchmarks/LEVERS_CPU.md); at 1 mm per unit the same error is 0.0035 mm. The axial scale stays
+    coarse so the insertion is no slower."""
+
+    fine_lateral_radius: float = 0.002
+    """Lateral distance from the hole's axis, m, inside which ``fine_lateral_step`` applies."""
+
+    fine_lateral_height: float = 0.01
+    """Height above the hole's entrance, m, below which ``fine_lateral_step`` applies."""
+
     # --- observations (Eq 17-18) ---
     obs_joint_angles: bool = False
     """Append the six joint angles to the state (not in the paper; helps learning)."""
@@ -217,6 +233,11 @@ class EnvConfig:
             raise ConfigError("success_depth must not exceed hole_depth")
         if self.action_space not in ("joint", "cartesian"):
             raise ConfigError(f"action_space must be 'joint' or 'cartesian', got {self.action_space!r}")
+        if not 0.0 <= self.fine_lateral_step <= self.max_translation_step:
+            raise ConfigError(f"fine_lateral_step must lie in [0, max_translation_step = "
+                              f"{self.max_translation_step}], got {self.fine_lateral_step}")
+        if not (self.fine_lateral_radius > 0 and self.fine_lateral_height > 0):
+            raise ConfigError("fine_lateral_radius and fine_lateral_height must be > 0")
         if self.max_translation_step > 0.05 or self.max_rotation_step > math.radians(10):
             raise ConfigError("max_translation_step above 50 mm or max_rotation_step above 10° per "
                               "step is outside the task's safety model")

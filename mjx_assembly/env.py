@@ -257,18 +257,37 @@ class AssemblyEnv:
         return data
 
     @full_float32
-    def joint_step_of(self, action: jax.Array, target: jax.Array, hole_rot: jax.Array) -> jax.Array:
+    def twist_per_action(self, target: jax.Array, hole_pos: jax.Array, hole_rot: jax.Array) -> jax.Array:
+        """Cartesian action units at servo targets ``target``: hole-frame tip translation (m, 3)
+        and rotation (rad, 3) per unit action; finer sideways near the hole with
+        ``fine_lateral_step``."""
+        c = self.config
+        coarse = jnp.asarray(self._twist_per_action)
+        if c.fine_lateral_step <= 0:
+            return coarse
+        tip_pos, _ = kinematics.tip_pose(target)
+        rel = hole_rot.T @ (tip_pos - hole_pos)
+        # 0 inside the fine region, 1 beyond twice its radius or height: a ramp, not a switch.
+        outside = jnp.maximum(jnp.linalg.norm(rel[:2]) / c.fine_lateral_radius,
+                              rel[2] / c.fine_lateral_height)
+        blend = jnp.clip(outside - 1.0, 0.0, 1.0)
+        lateral = c.fine_lateral_step + (c.max_translation_step - c.fine_lateral_step) * blend
+        return jnp.concatenate([jnp.stack([lateral, lateral]), coarse[2:]])
+
+    @full_float32
+    def joint_step_of(self, action: jax.Array, target: jax.Array, hole_pos: jax.Array,
+                      hole_rot: jax.Array) -> jax.Array:
         """Joint increments (rad) that ``action`` asks for from the servo targets ``target``."""
         c = self.config
         if c.action_space == "joint":
             return action * c.max_joint_step
-        twist_hole = action * self._twist_per_action
+        twist_hole = action * self.twist_per_action(target, hole_pos, hole_rot)
         twist = jnp.concatenate([hole_rot @ twist_hole[:3], hole_rot @ twist_hole[3:]])
         return _limited_joint_step(twist, target, c.cartesian_damping, c.max_joint_step)
 
     @full_float32
-    def action_of_twist(self, twist: jax.Array, target: jax.Array, hole_rot: jax.Array,
-                        damping: float | None = None) -> jax.Array:
+    def action_of_twist(self, twist: jax.Array, target: jax.Array, hole_pos: jax.Array,
+                        hole_rot: jax.Array, damping: float | None = None) -> jax.Array:
         """The action that moves the tip by ``twist`` (world-frame [dp, dω]) as far as one step
         allows, keeping its direction: the inverse of ``joint_step_of`` (used by the expert)."""
         c = self.config
@@ -276,7 +295,8 @@ class AssemblyEnv:
             damping = c.cartesian_damping if damping is None else damping
             return jnp.clip(_limited_joint_step(twist, target, damping, c.max_joint_step)
                             / c.max_joint_step, -1.0, 1.0)
-        action = jnp.concatenate([hole_rot.T @ twist[:3], hole_rot.T @ twist[3:]]) / self._twist_per_action
+        action = (jnp.concatenate([hole_rot.T @ twist[:3], hole_rot.T @ twist[3:]])
+                  / self.twist_per_action(target, hole_pos, hole_rot))
         # Shrink the whole twist into the box rather than clipping each axis, so it keeps pointing
         # at the goal; the joint limit may shrink it further inside the env.
         return action * jnp.minimum(1.0, 1.0 / (jnp.max(jnp.abs(action)) + 1e-12))
@@ -289,7 +309,8 @@ class AssemblyEnv:
         # Documented clip: non-finite entries become 0 (no motion), the rest is clipped to [-1, 1].
         action = jnp.clip(jnp.where(jnp.isfinite(action), action, 0.0), -1.0, 1.0)
         target_prev = state.info["target"]
-        target = jnp.clip(target_prev + self.joint_step_of(action, target_prev, state.info["hole_rot"]),
+        target = jnp.clip(target_prev + self.joint_step_of(action, target_prev, state.info["hole_pos"],
+                                                           state.info["hole_rot"]),
                           self.joint_range[:, 0], self.joint_range[:, 1])
         joint_step = target - target_prev
 

@@ -90,7 +90,7 @@ def make_expert(env: AssemblyEnv, config: ExpertConfig | None = None):
         twist = jnp.concatenate([delta_pos, delta_rot])
         # In either action space: the action that moves the tip along this twist as far as one step
         # allows, direction kept (damped least squares + the 3° joint limit for joint actions).
-        return env.action_of_twist(twist, qpos, hole_rot, damping=cfg.damping)
+        return env.action_of_twist(twist, qpos, hole_pos, hole_rot, damping=cfg.damping)
 
     return policy
 

@@ -211,14 +211,41 @@ def test_cartesian_actions_move_the_tip_along_the_hole_axes():
     assert np.max(np.abs(np.asarray(nxt.info["target"] - state.info["target"]))) <= env.config.max_joint_step + 1e-6
     # action_of_twist inverts joint_step_of (inside the limits).
     twist = jnp.concatenate([hole_rot @ jnp.array([0.002, -0.001, 0.003]), hole_rot @ jnp.array([0.0, 0.01, 0.0])])
-    a = env.action_of_twist(twist, state.info["target"], hole_rot)
-    dq = env.joint_step_of(a, state.info["target"], hole_rot)
+    hole_pos = state.info["hole_pos"]
+    a = env.action_of_twist(twist, state.info["target"], hole_pos, hole_rot)
+    dq = env.joint_step_of(a, state.info["target"], hole_pos, hole_rot)
     np.testing.assert_allclose(np.asarray(kinematics.tip_jacobian(state.info["target"]) @ dq),
                                np.asarray(twist), atol=1e-5)
     with pytest.raises(ConfigError, match="action_space"):
         make_env("square", action_space="polar")
     with pytest.raises(ConfigError, match="max_translation_step"):
         make_env("square", action_space="cartesian", max_translation_step=0.2)
+
+
+def test_fine_lateral_step_near_the_hole_only():
+    """fine_lateral_step: sideways action units are fine on the axis just above the entrance, ramp
+    back to coarse beyond twice the radius, and the axial and rotational units never change."""
+    aligned = jnp.asarray([math.radians(a) for a in (0.0, 16.9, -13.9, 0.0, 87.0, 0.0)])
+    env = make_env("square", backend="kinematic", action_space="cartesian", fine_lateral_step=0.001)
+    tip, _ = kinematics.tip_pose(aligned)
+    hole_rot = jnp.eye(3)
+    coarse, fine = env.config.max_translation_step, 0.001
+
+    def units(offset):  # the hole placed so that the tip sits at ``offset`` in its frame
+        return np.asarray(env.twist_per_action(aligned, tip - jnp.asarray(offset), hole_rot))
+
+    np.testing.assert_allclose(units([0.0, 0.0, 0.005])[:3], [fine, fine, coarse], rtol=1e-5)
+    np.testing.assert_allclose(units([0.0, 0.0, -0.05])[:2], fine, rtol=1e-5)  # in the bore
+    np.testing.assert_allclose(units([0.003, 0.0, 0.005])[:2], fine + 0.5 * (coarse - fine), rtol=1e-4)
+    np.testing.assert_allclose(units([0.0, 0.0, 0.05])[:3], coarse, rtol=1e-5)
+    np.testing.assert_allclose(units([0.0, 0.0, 0.005])[3:], env.config.max_rotation_step, rtol=1e-6)
+    # The joint step realises the fine unit: 0.3 sideways is 0.3 mm.
+    hole_pos = tip - jnp.asarray([0.0, 0.0, 0.005])
+    dq = env.joint_step_of(jnp.array([0.3, 0.0, 0.0, 0.0, 0.0, 0.0]), aligned, hole_pos, hole_rot)
+    np.testing.assert_allclose(np.asarray(kinematics.tip_jacobian(aligned) @ dq)[:3], [3e-4, 0, 0],
+                               atol=3e-6)
+    with pytest.raises(ConfigError, match="fine_lateral_step"):
+        make_env("square", action_space="cartesian", fine_lateral_step=0.02)
 
 
 def _dot_precisions(jaxpr) -> list:
