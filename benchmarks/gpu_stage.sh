@@ -43,8 +43,9 @@ for stage in "$@"; do case "$stage" in
     ;;
   learn)
     secs=${LEARN_SECONDS:-360}
-    step guided $((secs + 120)) python train.py --preset gpu_guided --task square --out runs/gpu_guided \
-      --checkpoint-every 5 --no-progress --max-seconds "$secs" ${RESUME:+--resume} ${EXTRA:-}
+    if [ -n "${RESUME:-}" ]; then setup="--resume"; else setup="--preset gpu_guided --task square --checkpoint-every 5"; fi
+    step guided $((secs + 120)) python train.py $setup --out runs/gpu_guided --no-progress \
+      --max-seconds "$secs" ${EXTRA:-}
     step guided_eval 120 python eval.py --checkpoint runs/gpu_guided --trials 1024 --out runs/gpu_guided/eval
     # The run directory holds GiBs of replay; what comes back is the actor, its config and metrics.
     python -m mjx_assembly.checkpointing export runs/gpu_guided "$OUT/gpu_guided_policy"
@@ -57,9 +58,11 @@ for stage in "$@"; do case "$stage" in
     task=${TASK:-square}; policy="$OUT/gpu_kin_${task}_policy"
     # --max-seconds ends training cleanly after a chunk (with a checkpoint); the timeout is a backstop.
     secs=${LEARN_SECONDS:-300}
-    step guided_kin $((secs + 120)) python train.py --preset gpu_guided --backend kinematic --task "$task" \
-      --experiment 4 --out "runs/gpu_kin_$task" --checkpoint-every 20 --no-progress --max-seconds "$secs" \
-      ${RESUME:+--resume} ${EXTRA:-}
+    # A resumed run keeps its stored config: only the time budget (and resumable flags in EXTRA).
+    if [ -n "${RESUME:-}" ]; then setup="--resume"
+    else setup="--preset gpu_guided --backend kinematic --task $task --experiment 4 --checkpoint-every 20 --total-episodes ${EPISODES:-2000000}"; fi
+    step guided_kin $((secs + 120)) python train.py $setup --out "runs/gpu_kin_$task" --no-progress \
+      --max-seconds "$secs" ${EXTRA:-}
     python -m mjx_assembly.checkpointing export "runs/gpu_kin_$task" "$policy"
     step guided_kin_eval ${EVAL_SECONDS:-240} python eval.py --checkpoint "$policy" --backend mjx \
       --experiment all --trials ${TRIALS:-256} --out "$policy/eval_mjx"
