@@ -35,7 +35,8 @@ PRESETS_DOC = {
            "observed, TD3 tricks), 16 envs, small nets; about a minute on a laptop CPU.",
     "cpu_guided": "kinematic toy (with rigid walls) from the paper's start pose with expert guidance "
                   "(a quarter of the envs run the scripted expert, behaviour cloning toward its "
-                  "labels on every state), Cartesian actions, joint angles and hole-frame pose "
+                  "labels on every state), Cartesian actions (1 mm sideways near the hole), joint "
+                  "angles and hole-frame pose "
                   "observed, shaping, success value bonus, TD3 tricks; CPU-sized.",
     "gpu_guided": "the guided levers of cpu_guided on the mjx env at GPU scale: 4096 envs, batch "
                   "4096, 16 updates per vector step.",
@@ -44,13 +45,15 @@ PRESETS_DOC = {
 # The levers the guided presets share (benchmarks/LEVERS_CPU.md measures each of them).
 # Cartesian actions are what made the learned actor precise enough to insert (0/32 deterministic
 # successes with joint actions, 32/32 with Cartesian ones, same budget; LEVERS_CPU.md, runs E-H).
+# 1 mm sideways units near the hole took the same three seeds from 0/3 to 3/3 on the toy at 60 and
+# at 120 chunks (LEVERS_CPU.md, "Finer sideways action units").
 _GUIDED = dict(
     expert_fraction=0.25, expert_noise=0.0, bc_weight=100.0, bc_q_normalize=True,
     twin_critics=True, target_noise=0.2, policy_delay=2, exploration_noise=0.1,
     max_episode_steps=150,
     env_overrides=(("shaping_potential", 1.0), ("obs_joint_angles", True),
                    ("obs_relative_pose", True), ("success_value_bonus", True),
-                   ("action_space", "cartesian")),
+                   ("action_space", "cartesian"), ("fine_lateral_step", 0.001)),
 )
 
 

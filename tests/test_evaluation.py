@@ -275,7 +275,7 @@ def test_eval_env_config_follows_the_experiments():
     assert ev.eval_env_config(base, 2, paper_conditions=False).start_noise == 0.1
 
 
-SHIPPED = ("dmddpg_square", "dmddpg_round")
+SHIPPED = ("dmddpg_square", "dmddpg_round", "dmddpg_square_3seeds", "dmddpg_round_3seeds")
 
 
 @pytest.mark.parametrize("backend", ["kinematic", pytest.param("mjx", marks=pytest.mark.slow)])
@@ -284,8 +284,12 @@ def test_shipped_policies_still_assemble(name, backend, tmp_path):
     """The actors in checkpoints/ must keep working with this version of the env (observation
     layout, action mapping, physics): each assembled its hole on MJX when it was shipped."""
     out = tmp_path / "eval"
-    assert _eval_py().main(["--checkpoint", os.path.join(ROOT, "checkpoints", name), "--backend", backend,
-                            "--trials", "1", "--out", str(out)]) == 0
+    path = os.path.join(ROOT, "checkpoints", name)
+    seeds = json.load(open(os.path.join(path, "config.json")))["config"]["num_seeds"]
+    # Every seed on the toy; one on MJX, whose compile per seed costs a CPU minute or two.
+    only_first = ["--seed-index", "0"] if backend == "mjx" and seeds > 1 else []
+    assert _eval_py().main(["--checkpoint", path, "--backend", backend, "--trials", "1",
+                            "--out", str(out), *only_first]) == 0
     rows = list(csv.DictReader(open(out / "trials.csv")))
-    assert [r["outcome"] for r in rows] == ["success"], rows
-    assert float(rows[0]["time_s"]) < 20.0
+    assert [r["outcome"] for r in rows] == ["success"] * (1 if only_first else seeds), rows
+    assert all(float(r["time_s"]) < 20.0 for r in rows)

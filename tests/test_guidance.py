@@ -171,8 +171,8 @@ def test_exploration_noise_spread_over_learner_envs():
 def test_guided_preset_enters_the_hole_on_kinematic_toy():
     """The guard for the guidance path: the 'cpu_guided' preset (expert guidance + Cartesian
     actions), trained for a CPU budget, makes the *deterministic* actor (observations only, no
-    expert at test time) go from the paper's start pose into the bore without touching the rim
-    (the toy's rigid wall test). With joint actions the same budget never entered the hole (0/32,
+    expert at test time) assemble from the paper's start pose without touching a wall (the toy's
+    rigid wall test). With joint actions the same budget never entered the hole (0/32,
     hovering at the stand-off; benchmarks/LEVERS_CPU.md), so a regression in a lever shows here."""
     from mjx_assembly.algorithms import layout_for_env
     from mjx_assembly.evaluation import EvalConfig, evaluate_policy, obs_policy, summarize
@@ -189,10 +189,11 @@ def test_guided_preset_enters_the_hole_on_kinematic_toy():
                               EvalConfig(trials=32, chunk_steps=50))
     summary = summarize(records, env.config.control_dt)
     assert summary["out_of_workspace_rate"] == 0.0, summary
-    # Into the bore, past the entrance without touching the rim: the 0.4 mm gap decides there.
-    # Full insertion is seed-dependent at this budget (seed 0 assembles; 3 other seeds collided
-    # 20-93 mm deep, lateral 0.39-0.55 mm: benchmarks/LEVERS_CPU.md), so it is not asserted.
+    # Assembled: down the bore without touching its walls (0.4 mm per side). Without the preset's
+    # fine sideways units, 3 other seeds collided 20-93 mm deep at this budget; with them, those
+    # seeds and this one assemble at 60 chunks and at 120 (benchmarks/LEVERS_CPU.md).
     assert float(np.mean(records["final_depth"])) > 0.01, summary
+    assert summary["success_rate"] >= 0.9, summary
 
 
 GUIDED_CHUNKS = 60
