@@ -128,7 +128,7 @@ def main(argv: list[str] | None = None) -> int:
     for job in jobs:
         for task in job["tasks"]:
             # One env and one compiled rollout per policy serve every experiment of this task: the
-            # experiments differ only in the hole poses drawn (evaluation.sample_holes).
+            # experiments differ only in the hole poses drawn (evaluation.reset_inputs).
             rollout_env, compiled = None, {}
             for e in experiments:
                 try:
@@ -138,7 +138,8 @@ def main(argv: list[str] | None = None) -> int:
                 except ConfigError as err:
                     sys.stderr.write(f"eval.py: error: {job['label']}: {err}\n")
                     return 2
-                rollout_env = rollout_env or env
+                if rollout_env is None:
+                    rollout_env = env
                 t0 = time.time()
                 records, policy = _evaluate(job, rollout_env, env, eval_config, ev, compiled)
                 summary = ev.summarize(records, env_cfg.control_dt)
@@ -242,8 +243,7 @@ def _evaluate(job: dict, env, hole_env, eval_config, ev, compiled: dict):
     def run(seed):
         if seed not in compiled:
             policy = ev.expert_policy(env) if seed is None else job["run"].policy(seed)
-            max_steps = eval_config.max_steps or env.config.max_episode_steps
-            compiled[seed] = policy, ev.make_rollout(env, policy, max_steps, eval_config.chunk_steps)
+            compiled[seed] = policy, ev.compile_rollout(env, policy, eval_config)
         policy, rollout = compiled[seed]
         return ev.evaluate_policy(env, policy, eval_config, hole_env=hole_env, compiled=rollout), policy
 

@@ -164,10 +164,15 @@ class AssemblyEnv:
             kinematics.axis_angle_quaternion([0.0, 0.0, 1.0], yaw))
         return pos, quat
 
+    def reset_inputs(self, key: jax.Array) -> tuple[jax.Array, jax.Array, jax.Array]:
+        """``reset(key)`` as ``reset_with_hole(*reset_inputs(key))``: its own key and the hole pose
+        it draws. Apart, so that one compiled ``reset_with_hole`` serves another experiment's poses."""
+        key, k_hole = jax.random.split(key)
+        return (key, *self.sample_hole(k_hole))
+
     @full_float32
     def reset(self, key: jax.Array) -> State:
-        key, k_hole = jax.random.split(key)
-        return self.reset_with_hole(key, *self.sample_hole(k_hole))
+        return self.reset_with_hole(*self.reset_inputs(key))
 
     @full_float32
     def reset_with_hole(self, key: jax.Array, hole_pos: jax.Array, hole_quat: jax.Array) -> State:

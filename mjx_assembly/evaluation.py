@@ -122,22 +122,20 @@ def _reward_terms(env) -> list[str]:
     return [f"reward/{t}" for t in rewards.REWARD_TERMS]
 
 
-def sample_holes(env, keys: jax.Array) -> tuple[jax.Array, jax.Array]:
-    """The hole poses ``env.reset(keys)`` would draw (``[N, 3]`` positions, ``[N, 4]`` quaternions).
+def reset_inputs(env, keys: jax.Array) -> tuple[jax.Array, jax.Array, jax.Array]:
+    """``env.reset_inputs`` over a batch of keys: reset keys, hole positions ``[N, 3]`` and
+    quaternions ``[N, 4]``.
 
     Drawn apart from the rollout so that one compiled rollout serves every experiment: the
-    experiments differ only in the range of these poses (Sec 5.3), and the physics model does not
-    depend on them (the hole is a mocap body placed per state).
+    experiments differ only in the range of the hole poses (Sec 5.3), and the physics model does
+    not depend on them (the hole is a mocap body placed per state).
     """
-    def one(key):
-        return env.sample_hole(jax.random.split(key)[1])
-
-    return jax.jit(jax.vmap(one))(keys)
+    return jax.jit(jax.vmap(env.reset_inputs))(keys)
 
 
 def make_rollout(env, policy: Policy, max_steps: int, chunk_steps: int, record: bool = False):
-    """``(init(keys, hole_pos, hole_quat) -> carry, run_chunk(carry) -> (carry, trace))``, both
-    jitted and batched over trials (hole poses from :func:`sample_holes`).
+    """``(init(*reset_inputs(env, keys)) -> carry, run_chunk(carry) -> (carry, trace))``, both
+    jitted and batched over trials.
 
     ``carry = (env_states, records)``. ``records`` per trial: ``active`` (first episode still
     running), the outcome flags, ``length`` (steps of the first episode), ``return``, the sum of each
@@ -148,8 +146,6 @@ def make_rollout(env, policy: Policy, max_steps: int, chunk_steps: int, record: 
     terms = _reward_terms(env)
 
     def init_one(key, hole_pos, hole_quat):
-        # The same key split as env.reset, so a pose from sample_holes(env, keys) gives env.reset(keys).
-        key, _ = jax.random.split(key)
         state = env.reset_with_hole(key, hole_pos, hole_quat)
         zero = jnp.zeros((), jnp.float32)
         rec = {
@@ -237,7 +233,7 @@ def rollout(env, policy: Policy, keys: jax.Array, max_steps: int, chunk_steps: i
     poses come from ``hole_env`` (another experiment's env of the same task), else from ``env``.
     """
     init, run_chunk = compiled or make_rollout(env, policy, max_steps, chunk_steps, record)
-    carry = init(keys, *sample_holes(hole_env or env, keys))
+    carry = init(*reset_inputs(hole_env or env, keys))
     traces = []
     steps = 0
     while steps < max_steps:
@@ -257,18 +253,24 @@ def rollout(env, policy: Policy, keys: jax.Array, max_steps: int, chunk_steps: i
     return records, joined
 
 
+def compile_rollout(env, policy: Policy, config: EvalConfig):
+    """The ``make_rollout`` pair :func:`evaluate_policy` runs for ``config`` (reusable across
+    experiments through its ``compiled`` argument)."""
+    return make_rollout(env, policy, config.max_steps or env.config.max_episode_steps, config.chunk_steps)
+
+
 def evaluate_policy(env, policy: Policy, config: EvalConfig, hole_env=None,
                     compiled=None) -> dict[str, np.ndarray]:
     """Per-trial records of ``config.trials`` trials (batched by ``config.batch_trials``).
 
     ``hole_env``: draw the hole poses from this env's experiment instead of ``env``'s, so the
-    rollout compiled for ``env`` (pass it back as ``compiled``, from :func:`make_rollout`) runs
+    rollout compiled for ``env`` (pass it back as ``compiled``, from :func:`compile_rollout`) runs
     every experiment: four experiments cost one compile instead of four.
     """
     max_steps = config.max_steps or env.config.max_episode_steps
     keys = jax.random.split(jax.random.PRNGKey(config.seed), config.trials)
     batch = min(config.batch_trials or config.trials, config.trials)
-    compiled = compiled or make_rollout(env, policy, max_steps, config.chunk_steps)
+    compiled = compiled or compile_rollout(env, policy, config)
     parts = []
     for start in range(0, config.trials, batch):
         chunk = keys[start:start + batch]

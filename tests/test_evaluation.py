@@ -59,7 +59,7 @@ def test_one_compiled_rollout_serves_another_experiment():
     env_1 = make_env("round", config=ev.eval_env_config(EnvConfig(task="round", backend="kinematic"), 1))
     env_4, own, _ = _expert_eval(4, "round", trials=3)
     policy = ev.expert_policy(env_1)
-    compiled = ev.make_rollout(env_1, policy, env_1.config.max_episode_steps, config.chunk_steps)
+    compiled = ev.compile_rollout(env_1, policy, config)
     shared = ev.evaluate_policy(env_1, policy, config, hole_env=env_4, compiled=compiled)
     assert np.ptp(shared["hole_x"]) > 0  # experiment 4's poses, not experiment 1's fixed one
     for key in own:
