@@ -41,6 +41,9 @@ CONFIG_FLAGS: dict[str, tuple[str, type, str]] = {
     "--exploration-noise-min": ("exploration_noise_min", float,
                                 "spread the noise std over the learner envs, geometrically from this "
                                 "value to --exploration-noise (0: one std for all)"),
+    "--greedy-fraction": ("greedy_fraction", float,
+                          "share of envs run by the actor without noise, to log greedy_success_rate "
+                          "while training (0: off)"),
     "--noise-type": ("noise_type", str, "gaussian or ou (Ornstein-Uhlenbeck)"),
     "--warmup-steps": ("warmup_steps", int, "random-action transitions before learning starts"),
     "--replay-capacity": ("replay_capacity", int, "transitions held by the replay buffer"),

@@ -38,7 +38,12 @@ for stage in "$@"; do case "$stage" in
     grep -A12 "^Policy" "$OUT/expert/eval.md" 2>/dev/null || grep -A12 "^Policy" "$OUT/expert.log"
     ;;
   train)
-    step train_tp 260 python benchmarks/train_throughput.py --num-envs 1024 4096 --json "$OUT/train_tp.json"
+    # The gpu preset (paper's observations and rewards) and the guided one, both on MJX contact physics.
+    step train_tp 240 python benchmarks/train_throughput.py --num-envs 1024 4096 --json "$OUT/train_tp.json"
+    step train_tp_guided 150 python benchmarks/train_throughput.py --preset gpu_guided --num-envs 4096 \
+      --json "$OUT/train_tp_guided.json"
+    ;;
+  scaling)
     step scaling 260 python benchmarks/scaling.py --json "$OUT/scaling.json"
     ;;
   learn)
@@ -55,15 +60,16 @@ for stage in "$@"; do case "$stage" in
     # Train on the kinematic toy (rigid walls, no dynamics: far more updates per second) with the
     # hole pose randomized, then test on MJX contact physics in all four experiments (Table 6).
     # A toy-trained actor transferred to MJX on the CPU (benchmarks/LEVERS_CPU.md, run H).
-    task=${TASK:-square}; policy="$OUT/gpu_kin_${task}_policy"
-    # --max-seconds ends training cleanly after a chunk (with a checkpoint); the timeout is a backstop.
+    task=${TASK:-square}; exp=${EXPERIMENT:-4}; run="runs/gpu_kin_${task}_e$exp"; policy="$OUT/gpu_kin_${task}_e${exp}_policy"
+    # 1/16 of the envs act without noise: metrics.jsonl's greedy_success_rate over time gives the
+    # time to solve. --max-seconds ends training cleanly after a chunk (with a checkpoint); the timeout is a backstop.
     secs=${LEARN_SECONDS:-300}
     # A resumed run keeps its stored config: only the time budget (and resumable flags in EXTRA).
     if [ -n "${RESUME:-}" ]; then setup="--resume"
-    else setup="--preset gpu_guided --backend kinematic --task $task --experiment 4 --checkpoint-every 20 --total-episodes ${EPISODES:-2000000}"; fi
-    step guided_kin $((secs + 120)) python train.py $setup --out "runs/gpu_kin_$task" --no-progress \
+    else setup="--preset gpu_guided --backend kinematic --task $task --experiment $exp --checkpoint-every 20 --total-episodes ${EPISODES:-2000000} --greedy-fraction ${GREEDY:-0.0625}"; fi
+    step guided_kin $((secs + 120)) python train.py $setup --out "$run" --no-progress \
       --max-seconds "$secs" ${EXTRA:-}
-    python -m mjx_assembly.checkpointing export "runs/gpu_kin_$task" "$policy"
+    python -m mjx_assembly.checkpointing export "$run" "$policy"
     step guided_kin_eval ${EVAL_SECONDS:-240} python eval.py --checkpoint "$policy" --backend mjx \
       --experiment all --trials ${TRIALS:-256} --out "$policy/eval_mjx"
     ;;

@@ -94,7 +94,9 @@ class Progress:
         self.bar.set_postfix_str(
             f"steps/s {fmt(row['env_steps_per_sec'], '.0f')} "
             f"return {fmt(_mean(row['mean_episode_return']), '.1f')} "
-            f"success {fmt(_mean(row['success_rate']), '.0%')}", refresh=False)
+            f"success {fmt(_mean(row['success_rate']), '.0%')}"
+            + (f" greedy {fmt(_mean(row['greedy_success_rate']), '.0%')}" if "greedy_success_rate" in row
+               else ""), refresh=False)
 
     def close(self) -> None:
         self.bar.close()
@@ -111,4 +113,6 @@ def summary(rows: Iterable[dict]) -> str:
             f"{last['wall_time']:.0f} s; mean episode return {fmt(_mean(first['mean_episode_return']))}"
             f" (first chunk) -> {fmt(_mean(last['mean_episode_return']))} (last chunk); success rate "
             f"{fmt(_mean(last['success_rate']))}; cumulative average return "
-            f"{fmt(_mean(last['cumulative_average_return']))}")
+            f"{fmt(_mean(last['cumulative_average_return']))}"
+            + (f"; greedy success rate {fmt(_mean(last['greedy_success_rate']))}"
+               if "greedy_success_rate" in last else ""))

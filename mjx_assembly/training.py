@@ -136,6 +136,13 @@ class TrainConfig:
     policy and collect the states a fraction of a millimetre off the hole's axis that one wide
     scale collides out of at once. 0: every env uses ``exploration_noise`` (paper)."""
 
+    greedy_fraction: float = 0.0
+    """A share of the envs (the last ones, taken from the learner's) that act with the actor alone,
+    no exploration noise, so that ``greedy_success_rate`` in metrics.jsonl follows what eval.py
+    would measure while training runs (the noisy learner envs' success stays near 0 when noise of
+    a tenth of a 1 mm unit random-walks the peg into a 0.4 mm clearance). Their transitions go to
+    the replay like any others. 0: off (paper)."""
+
     noise_type: Literal["gaussian", "ou"] = "gaussian"
     """'gaussian': independent per step. 'ou': Ornstein-Uhlenbeck, reset at every episode start."""
 
@@ -257,6 +264,12 @@ class TrainConfig:
                 fail(f"{name} must be > 0, got {getattr(self, name)}")
         if not 0.0 <= self.expert_fraction <= 1.0:
             fail(f"expert_fraction must lie in [0, 1], got {self.expert_fraction}")
+        if not 0.0 <= self.greedy_fraction < 1.0:
+            fail(f"greedy_fraction must lie in [0, 1), got {self.greedy_fraction}")
+        if self.num_expert_envs + self.num_greedy_envs > self.num_envs:
+            fail(f"expert_fraction {self.expert_fraction} and greedy_fraction {self.greedy_fraction} "
+                 f"leave no room in {self.num_envs} envs ({self.num_expert_envs} expert + "
+                 f"{self.num_greedy_envs} greedy)")
         if not isinstance(self.bc_anneal_steps, int) or self.bc_anneal_steps < 0:
             fail(f"bc_anneal_steps must be an integer >= 0, got {self.bc_anneal_steps!r}")
         if self.replay_slots < self.n_step + 1:
@@ -278,6 +291,12 @@ class TrainConfig:
     def num_expert_envs(self) -> int:
         """Envs driven by the expert: the first round(expert_fraction · num_envs)."""
         return int(round(self.expert_fraction * self.num_envs))
+
+    @property
+    def num_greedy_envs(self) -> int:
+        """Envs run by the noise-free actor: the last round(greedy_fraction · num_envs), at least
+        one when greedy_fraction > 0."""
+        return max(1, int(round(self.greedy_fraction * self.num_envs))) if self.greedy_fraction > 0 else 0
 
     @property
     def warmup_vector_steps(self) -> int:
@@ -387,6 +406,8 @@ def make_train(config: TrainConfig, env, sample_fn: Callable = replay.sample
     # Static per-env roles: 1 for envs driven by the scripted expert, 0 for the learner's.
     expert_env = jnp.asarray(np.arange(num_envs) < config.num_expert_envs, jnp.float32)
     learner_env = 1.0 - expert_env
+    # Noise-free actor envs (greedy_fraction), the last ones; a subset of the learner's.
+    greedy_env = jnp.asarray(np.arange(num_envs) >= num_envs - config.num_greedy_envs, jnp.float32)
     noise_scale = jnp.asarray(exploration_scales(config), jnp.float32)[:, None]
     if config.uses_expert:
         from mjx_assembly.expert import make_expert  # needs the real env (servo targets, hole pose)
@@ -488,6 +509,12 @@ def make_train(config: TrainConfig, env, sample_fn: Callable = replay.sample
             "learner_return_sum": jnp.sum(learner_env * done * m["episode_return"]),
             "learner_success_sum": jnp.sum(learner_env * done * m["success"]) if "success" in m
             else jnp.zeros(()),
+            **({"greedy_finished": jnp.sum(greedy_env * done),
+                "greedy_return_sum": jnp.sum(greedy_env * done * m["episode_return"]),
+                "greedy_length_sum": jnp.sum(greedy_env * done * m["episode_length"]),
+                **{f"greedy_{k}_sum": jnp.sum(greedy_env * done * m[k])
+                   for k in ("success", "collision") if k in m}}
+               if config.num_greedy_envs else {}),
             **{k: jnp.mean(v) for k, v in m.items() if k.startswith("reward/")},
             **{k: v * learning for k, v in losses.items()},
         }
@@ -524,6 +551,15 @@ def make_train(config: TrainConfig, env, sample_fn: Callable = replay.sample
         out["learner_episodes_this_chunk"] = lf
         out["learner_mean_episode_return"] = per_learner(total["learner_return_sum"])
         out["learner_success_rate"] = per_learner(total["learner_success_sum"])
+        if config.num_greedy_envs:
+            gf = total["greedy_finished"]
+            per_greedy = lambda v: jnp.where(gf > 0, v / jnp.maximum(gf, 1), jnp.nan)
+            out["greedy_episodes_this_chunk"] = gf
+            out["greedy_mean_episode_return"] = per_greedy(total["greedy_return_sum"])
+            out["greedy_episode_length"] = per_greedy(total["greedy_length_sum"])
+            for k in ("success", "collision"):
+                if f"greedy_{k}_sum" in total:
+                    out[f"greedy_{k}_rate"] = per_greedy(total[f"greedy_{k}_sum"])
         for k in ("success", "collision", "out_of_workspace", "nan"):
             if f"{k}_sum" in total:
                 name = "nan_rate" if k == "nan" else f"{k}_rate"
@@ -551,12 +587,15 @@ def seed_key(config: TrainConfig) -> jax.Array:
 
 def exploration_scales(config: TrainConfig) -> np.ndarray:
     """Exploration noise std per env, ``[num_envs]``: ``exploration_noise`` everywhere, or with
-    ``exploration_noise_min`` a geometric spread over the learner envs (expert envs: unused, 0)."""
+    ``exploration_noise_min`` a geometric spread over the noisy learner envs; 0 for the expert's
+    envs (unused) and the greedy ones."""
     scales = np.full(config.num_envs, config.exploration_noise, np.float64)
-    first, learners = config.num_expert_envs, config.num_envs - config.num_expert_envs
+    first, greedy = config.num_expert_envs, config.num_greedy_envs
+    last = config.num_envs - greedy
     scales[:first] = 0.0
-    if config.exploration_noise_min > 0 and learners > 1:
-        scales[first:] = np.geomspace(config.exploration_noise_min, config.exploration_noise, learners)
+    scales[last:] = 0.0
+    if config.exploration_noise_min > 0 and last - first > 1:
+        scales[first:last] = np.geomspace(config.exploration_noise_min, config.exploration_noise, last - first)
     return scales
 
 

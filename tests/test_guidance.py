@@ -140,31 +140,43 @@ def test_expert_envs_act_with_the_expert_and_every_transition_is_labelled():
     assert "learner_success_rate" in metrics and "loss/bc" in metrics
 
 
-def test_exploration_noise_spread_over_learner_envs():
-    """exploration_noise_min spreads a fixed std per learner env, geometrically up to
-    exploration_noise; the actions stored are the (frozen) actor's plus noise of that std."""
+def test_exploration_noise_spread_and_greedy_envs():
+    """exploration_noise_min spreads a fixed std per noisy learner env, geometrically up to
+    exploration_noise; greedy_fraction's envs (the last) store the actor's action exactly and their
+    episodes alone make the greedy_* metrics."""
     from mjx_assembly.training import build_env, exploration_scales, make_train
 
     cfg = TrainConfig(backend="kinematic", num_envs=8, hidden_width=16, batch_size=8, updates_per_step=1,
                       warmup_steps=0, replay_capacity=400, steps_per_chunk=40, expert_fraction=0.25,
                       bc_weight=1.0, actor_lr=1e-12, exploration_noise=0.1, exploration_noise_min=0.01,
+                      greedy_fraction=0.125, max_episode_steps=10,
                       env_overrides=(("obs_joint_angles", True),))
     scales = exploration_scales(cfg)
-    np.testing.assert_allclose(scales, [0, 0, *np.geomspace(0.01, 0.1, 6)])
-    np.testing.assert_allclose(exploration_scales(cfg.replace(exploration_noise_min=0.0))[2:], 0.1)
+    np.testing.assert_allclose(scales, [0, 0, *np.geomspace(0.01, 0.1, 5), 0])
+    np.testing.assert_allclose(exploration_scales(cfg.replace(exploration_noise_min=0.0))[2:7], 0.1)
     with pytest.raises(ConfigError, match="exploration_noise_min"):
         cfg.replace(exploration_noise_min=0.2)
+    with pytest.raises(ConfigError, match="greedy_fraction"):
+        cfg.replace(greedy_fraction=1.0)
+    with pytest.raises(ConfigError, match="leave no room"):
+        cfg.replace(expert_fraction=1.0)
     env = build_env(cfg)
     init, run_chunk = make_train(cfg, env)
     state0 = jax.jit(init)(jax.random.PRNGKey(0))
-    state, _ = jax.jit(run_chunk)(state0)
+    state, metrics = jax.jit(run_chunk)(state0)
     model = make_model(cfg, layout_for_env(cfg.algo, env), env.obs_size, env.action_size)
     data = state.replay.data
     residual = np.asarray(data.action - jax.vmap(jax.vmap(
         lambda o: model.policy(state0.actor.params, o)))(data.obs))
     residual = residual[cfg.warmup_vector_steps:40]  # warm-up steps act uniformly at random
-    measured = residual[:, 2:].transpose(1, 0, 2).reshape(6, -1).std(axis=1)
-    np.testing.assert_allclose(measured, scales[2:], rtol=0.3)
+    measured = residual[:, 2:7].transpose(1, 0, 2).reshape(5, -1).std(axis=1)
+    np.testing.assert_allclose(measured, scales[2:7], rtol=0.3)
+    np.testing.assert_allclose(residual[:, 7], 0.0, atol=1e-6)
+    done = np.asarray(data.done[:40])
+    assert float(metrics["greedy_episodes_this_chunk"]) == done[:, 7].sum() > 0
+    assert float(metrics["learner_episodes_this_chunk"]) == done[:, 2:].sum()
+    for k in ("greedy_success_rate", "greedy_collision_rate", "greedy_mean_episode_return"):
+        assert np.isfinite(float(metrics[k])), k
 
 
 @pytest.mark.slow
