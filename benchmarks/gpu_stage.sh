@@ -60,17 +60,18 @@ for stage in "$@"; do case "$stage" in
     # Train on the kinematic toy (rigid walls, no dynamics: far more updates per second) with the
     # hole pose randomized, then test on MJX contact physics in all four experiments (Table 6).
     # A toy-trained actor transferred to MJX on the CPU (benchmarks/LEVERS_CPU.md, run H).
-    task=${TASK:-square}; exp=${EXPERIMENT:-4}; run="runs/gpu_kin_${task}_e$exp"; policy="$OUT/gpu_kin_${task}_e${exp}_policy"
+    task=${TASK:-square}; exp=${EXPERIMENT:-4}; name="gpu_kin_${task}_e$exp${TAG:+_$TAG}"
+    run="runs/$name"; policy="$OUT/${name}_policy"
     # 1/16 of the envs act without noise: metrics.jsonl's greedy_success_rate over time gives the
     # time to solve. --max-seconds ends training cleanly after a chunk (with a checkpoint); the timeout is a backstop.
     secs=${LEARN_SECONDS:-300}
     # A resumed run keeps its stored config: only the time budget (and resumable flags in EXTRA).
     if [ -n "${RESUME:-}" ]; then setup="--resume"
     else setup="--preset gpu_guided --backend kinematic --task $task --experiment $exp --checkpoint-every 20 --total-episodes ${EPISODES:-2000000} --greedy-fraction ${GREEDY:-0.0625}"; fi
-    step guided_kin $((secs + 120)) python train.py $setup --out "$run" --no-progress \
+    step "$name" $((secs + 120)) python train.py $setup --out "$run" --no-progress \
       --max-seconds "$secs" ${EXTRA:-}
     python -m mjx_assembly.checkpointing export "$run" "$policy"
-    step guided_kin_eval ${EVAL_SECONDS:-240} python eval.py --checkpoint "$policy" --backend mjx \
+    step "${name}_eval" ${EVAL_SECONDS:-240} python eval.py --checkpoint "$policy" --backend mjx \
       --experiment all --trials ${TRIALS:-256} --out "$policy/eval_mjx"
     ;;
   *) echo "unknown stage $stage"; exit 2 ;;
