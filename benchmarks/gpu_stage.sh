@@ -38,10 +38,11 @@ for stage in "$@"; do case "$stage" in
     grep -A12 "^Policy" "$OUT/expert/eval.md" 2>/dev/null || grep -A12 "^Policy" "$OUT/expert.log"
     ;;
   train)
-    # The gpu preset (paper's observations and rewards) and the guided one, both on MJX contact physics.
-    step train_tp 240 python benchmarks/train_throughput.py --num-envs 1024 4096 --json "$OUT/train_tp.json"
-    step train_tp_guided 150 python benchmarks/train_throughput.py --preset gpu_guided --num-envs 4096 \
-      --json "$OUT/train_tp_guided.json"
+    # The gpu preset (paper's observations and rewards) on MJX contact physics; TP_GUIDED=1 adds the
+    # guided preset's row.
+    step train_tp 200 python benchmarks/train_throughput.py --num-envs ${TP_ENVS:-1024 4096} --json "$OUT/train_tp.json"
+    [ -n "${TP_GUIDED:-}" ] && step train_tp_guided 150 python benchmarks/train_throughput.py --preset gpu_guided \
+      --num-envs 4096 --json "$OUT/train_tp_guided.json"
     ;;
   scaling)
     step scaling 260 python benchmarks/scaling.py --json "$OUT/scaling.json"
