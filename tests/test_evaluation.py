@@ -298,13 +298,13 @@ def test_shipped_policies_still_assemble(name, backend, tmp_path):
 @pytest.mark.parametrize("backend", ["kinematic", pytest.param("mjx", marks=pytest.mark.slow)])
 def test_shipped_randomized_policy_generalizes(backend, tmp_path):
     """checkpoints/dmddpg_square_randomized_3seeds was trained with the hole pose drawn per episode
-    (tilt in [0°, 45°], position ±0.1 m); its seed 2 assembled 16/16 in each of the four
+    (tilt in [-7.5°, 47.5°], position ±0.1 m); its seed 1 assembled 16/16 in each of the four
     experiments of Sec 5.3 on the toy and 8/8 on MJX when shipped (Table 6)."""
     out = tmp_path / "eval"
     path = os.path.join(ROOT, "checkpoints", "dmddpg_square_randomized_3seeds")
     trials = 16 if backend == "kinematic" else 1  # one compiled rollout serves all four experiments
     assert _eval_py().main(["--checkpoint", path, "--backend", backend, "--trials", str(trials),
-                            "--seed-index", "2", "--experiment", "all", "--out", str(out)]) == 0
+                            "--seed-index", "1", "--experiment", "all", "--out", str(out)]) == 0
     rows = list(csv.DictReader(open(out / "trials.csv")))
     assert sorted({r["experiment"] for r in rows}) == ["1", "2", "3", "4"]
     assert [r["outcome"] for r in rows] == ["success"] * (4 * trials), rows
