@@ -64,7 +64,8 @@ for stage in "$@"; do case "$stage" in
     task=${TASK:-square}; exp=${EXPERIMENT:-4}; name="gpu_kin_${task}_e$exp${TAG:+_$TAG}"
     run="runs/$name"; policy="$OUT/${name}_policy"
     # 1/16 of the envs act without noise: metrics.jsonl's greedy_success_rate over time gives the
-    # time to solve. --max-seconds ends training cleanly after a chunk (with a checkpoint); the timeout is a backstop.
+    # time to solve. --max-seconds ends training cleanly after a chunk (with a checkpoint); the
+    # timeout is a backstop.
     secs=${LEARN_SECONDS:-300}
     # A resumed run keeps its stored config: only the time budget (and resumable flags in EXTRA).
     if [ -n "${RESUME:-}" ]; then setup="--resume"

@@ -383,6 +383,11 @@ def build_env(config: TrainConfig):
 
 # --- the chunk -------------------------------------------------------------------------------------
 
+def _per(count: jax.Array) -> Callable[[jax.Array], jax.Array]:
+    """``v -> v / count``, NaN in a chunk where no episode of that group finished."""
+    return lambda v: jnp.where(count > 0, v / jnp.maximum(count, 1), jnp.nan)
+
+
 def _outcome_keys(env_metrics: dict) -> list[str]:
     return [k for k in ("success", "collision", "out_of_workspace", "nan") if k in env_metrics]
 
@@ -533,7 +538,7 @@ def make_train(config: TrainConfig, env, sample_fn: Callable = replay.sample
         ls = ls._replace(counters=ls.counters._replace(chunks=ls.counters.chunks + 1))
         total = jax.tree.map(jnp.sum, stats)
         finished = total["finished"]
-        per_episode = lambda v: jnp.where(finished > 0, v / jnp.maximum(finished, 1), jnp.nan)
+        per_episode = _per(finished)
         learning_steps = jnp.maximum(total["learning"], 1)
         c = ls.counters
         out = {
@@ -547,13 +552,13 @@ def make_train(config: TrainConfig, env, sample_fn: Callable = replay.sample
             "episode_length": per_episode(total["length_sum"]),
         }
         lf = total["learner_finished"]
-        per_learner = lambda v: jnp.where(lf > 0, v / jnp.maximum(lf, 1), jnp.nan)
+        per_learner = _per(lf)
         out["learner_episodes_this_chunk"] = lf
         out["learner_mean_episode_return"] = per_learner(total["learner_return_sum"])
         out["learner_success_rate"] = per_learner(total["learner_success_sum"])
         if config.num_greedy_envs:
             gf = total["greedy_finished"]
-            per_greedy = lambda v: jnp.where(gf > 0, v / jnp.maximum(gf, 1), jnp.nan)
+            per_greedy = _per(gf)
             out["greedy_episodes_this_chunk"] = gf
             out["greedy_mean_episode_return"] = per_greedy(total["greedy_return_sum"])
             out["greedy_episode_length"] = per_greedy(total["greedy_length_sum"])
