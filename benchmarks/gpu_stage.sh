@@ -48,14 +48,19 @@ for stage in "$@"; do case "$stage" in
     step scaling 260 python benchmarks/scaling.py --json "$OUT/scaling.json"
     ;;
   learn)
+    # Guided DMDDPG on MJX contact physics. TASK / EXPERIMENT / TAG / EXTRA as for learn_kin (the
+    # hole-pose flags go in EXTRA); the defaults are the fixed square hole.
+    task=${TASK:-square}; exp=${EXPERIMENT:-1}; name="gpu_mjx_${task}_e$exp${TAG:+_$TAG}"
+    run="runs/$name"; policy="$OUT/${name}_policy"
     secs=${LEARN_SECONDS:-360}
-    if [ -n "${RESUME:-}" ]; then setup="--resume"; else setup="--preset gpu_guided --task square --checkpoint-every 5"; fi
-    step guided $((secs + 120)) python train.py $setup --out runs/gpu_guided --no-progress \
+    if [ -n "${RESUME:-}" ]; then setup="--resume"
+    else setup="--preset gpu_guided --task $task --experiment $exp --checkpoint-every 5 --greedy-fraction ${GREEDY:-0.0625}"; fi
+    step "$name" $((secs + 120)) python train.py $setup --out "$run" --no-progress \
       --max-seconds "$secs" ${EXTRA:-}
-    step guided_eval 120 python eval.py --checkpoint runs/gpu_guided --trials 1024 --out runs/gpu_guided/eval
     # The run directory holds GiBs of replay; what comes back is the actor, its config and metrics.
-    python -m mjx_assembly.checkpointing export runs/gpu_guided "$OUT/gpu_guided_policy"
-    cp -r runs/gpu_guided/eval "$OUT/gpu_guided_policy/" 2>/dev/null; ls -la "$OUT/gpu_guided_policy"
+    python -m mjx_assembly.checkpointing export "$run" "$policy"
+    step "${name}_eval" ${EVAL_SECONDS:-180} python eval.py --checkpoint "$policy" --backend mjx \
+      --experiment all --trials ${TRIALS:-256} --out "$policy/eval_mjx"
     ;;
   learn_kin)
     # Train on the kinematic toy (rigid walls, no dynamics: far more updates per second) with the

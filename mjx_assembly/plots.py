@@ -215,8 +215,12 @@ def plot_key(ax, runs: Sequence[Run], key: str, task: str | None = "all", smooth
 
 
 def _task_panels(runs: Sequence[Run], keys: Sequence[str], ylabels: Sequence[str], title: str,
-                 smooth: int = 1, ylims: Sequence[tuple | None] | None = None):
-    """A figure of len(keys) rows x one column per task; panels lettered (A), (B) like the paper."""
+                 smooth: int = 1, ylims: Sequence[tuple | None] | None = None,
+                 overlays: dict[str, Sequence[tuple[str, str, str]]] | None = None):
+    """A figure of len(keys) rows x one column per task; panels lettered (A), (B) like the paper.
+
+    ``overlays`` maps a row's key to extra (key, linestyle, legend suffix) lines drawn in the same
+    panel where the runs have that key (older runs lack it: nothing is drawn)."""
     import matplotlib.pyplot as plt
 
     tasks = _tasks(runs)
@@ -227,6 +231,9 @@ def _task_panels(runs: Sequence[Run], keys: Sequence[str], ylabels: Sequence[str
         for i, (key, ylabel) in enumerate(zip(keys, ylabels)):
             ax = axes[i][j]
             n = plot_key(ax, runs, key, task=task, smooth=smooth, colors=colors)
+            for extra_key, style, suffix in (overlays or {}).get(key, ()):
+                n += plot_key(ax, runs, extra_key, task=task, smooth=smooth, colors=colors,
+                              linestyle=style, suffix=suffix)
             letter = chr(ord("A") + j) if len(tasks) > 1 else ""
             if i == 0:
                 ax.set_title(f"({letter}) {TASK_TITLES.get(task, task)}" if letter else TASK_TITLES.get(task, task))
@@ -251,9 +258,17 @@ def fig_cumulative_reward(runs: Sequence[Run], smooth: int = 1):
 
 
 def fig_success_collision(runs: Sequence[Run], smooth: int = 1):
-    """Success rate and collision rate of the episodes that ended in each chunk."""
+    """Success rate and collision rate of the episodes that ended in each chunk.
+
+    Solid: all envs (the expert's share included, with guided presets). Where the run logged them,
+    dashed: the envs acting with the actor alone (``--greedy-fraction``), the curve that shows when
+    the policy solves the task; dotted: the noisy learner envs."""
+    overlays = {"success_rate": [("greedy_success_rate", "--", " noise-free actor"),
+                                 ("learner_success_rate", ":", " noisy learner")],
+                "collision_rate": [("greedy_collision_rate", "--", " noise-free actor")]}
     return _task_panels(runs, ["success_rate", "collision_rate"], ["Success rate", "Collision rate"],
-                        FIGURES["success_collision"], smooth=smooth, ylims=[(-0.02, 1.02), (-0.02, 1.02)])
+                        FIGURES["success_collision"], smooth=smooth, ylims=[(-0.02, 1.02), (-0.02, 1.02)],
+                        overlays=overlays)
 
 
 def fig_episode_length(runs: Sequence[Run], smooth: int = 1):
@@ -334,6 +349,25 @@ def save_figures(runs: Sequence[Run], out_dir: str, smooth: int = 1, dpi: int = 
         plt.close(fig)
         paths.append(path)
     return paths
+
+
+def solved_at(run: Run, key: str = "greedy_success_rate", threshold: float = 0.9) -> list[dict | None]:
+    """Per seed, the first chunk whose ``key`` reached ``threshold``: its chunk number, wall time
+    (training seconds after compilation, as train.py logs it), episodes and env steps so far; None
+    for a seed that never did or a run without the key. With ``greedy_success_rate`` (the envs that
+    act without noise, ``--greedy-fraction``) this is the time to solve."""
+    if key not in run.metrics:
+        return [None] * run.num_seeds
+    out: list[dict | None] = []
+    for s in range(run.num_seeds):
+        hits = np.flatnonzero(np.nan_to_num(run.metrics[key][s], nan=-np.inf) >= threshold)
+        if not hits.size:
+            out.append(None)
+            continue
+        j = int(hits[0])
+        out.append({name: float(run.metrics[name][s, j])
+                    for name in ("chunk", "wall_time", "episodes", "env_steps") if name in run.metrics})
+    return out
 
 
 # ---------------------------------------------------------------------------- synthetic runs
@@ -419,9 +453,14 @@ def main(argv: list[str] | None = None) -> int:
                    help="legend label per run directory (default: algorithm from config.json)")
     p.add_argument("--smooth", type=int, default=1, help="moving average over this many chunks")
     p.add_argument("--dpi", type=int, default=110)
+    p.add_argument("--solved", type=float, default=0.9,
+                   help="print when each run's noise-free success rate (greedy_success_rate, logged "
+                        "with train.py --greedy-fraction) first reached this (default: 0.9)")
     args = p.parse_args(argv)
     if args.smooth < 1:
         p.error(f"--smooth must be >= 1, got {args.smooth}")
+    if not 0.0 < args.solved <= 1.0:
+        p.error(f"--solved must be in (0, 1], got {args.solved}")
     import matplotlib
 
     matplotlib.use("Agg")  # files only; no display needed
@@ -431,6 +470,17 @@ def main(argv: list[str] | None = None) -> int:
         p.error(str(e))
     for path in save_figures(runs, args.out, smooth=args.smooth, dpi=args.dpi):
         print(f"plots: wrote {path}")
+    for run in runs:
+        for s, hit in enumerate(solved_at(run, threshold=args.solved)):
+            if "greedy_success_rate" not in run.metrics:
+                break
+            where = f"{run.path}" + (f" seed {s}" if run.num_seeds > 1 else "")
+            if hit is None:
+                print(f"plots: {where}: noise-free success rate never reached {args.solved:g}")
+            else:
+                print(f"plots: {where}: noise-free success rate >= {args.solved:g} first in chunk "
+                      f"{hit['chunk']:.0f}, {hit['wall_time']:.1f} s of training after compile, "
+                      f"{hit['episodes']:,.0f} episodes, {hit['env_steps']:,.0f} env steps")
     return 0
 
 

@@ -275,7 +275,8 @@ def test_eval_env_config_follows_the_experiments():
     assert ev.eval_env_config(base, 2, paper_conditions=False).start_noise == 0.1
 
 
-SHIPPED = ("dmddpg_square", "dmddpg_round", "dmddpg_square_3seeds", "dmddpg_round_3seeds")
+SHIPPED = ("dmddpg_square", "dmddpg_round", "dmddpg_square_3seeds", "dmddpg_round_3seeds",
+           "dmddpg_square_gpu_mjx")
 
 
 @pytest.mark.parametrize("backend", ["kinematic", pytest.param("mjx", marks=pytest.mark.slow)])
@@ -295,16 +296,22 @@ def test_shipped_policies_still_assemble(name, backend, tmp_path):
     assert all(float(r["time_s"]) < 20.0 for r in rows)
 
 
+RANDOMIZED = (("dmddpg_square_randomized_3seeds", 1), ("dmddpg_square_gpu_randomized", 0),
+              ("dmddpg_round_gpu_randomized", 0))
+"""(folder, seed index) of the actors trained with the hole pose drawn per episode (tilt in
+[-7.5°, 47.5°], position ±0.1 m): the CPU run's seed 1 assembled 16/16 in each experiment of
+Sec 5.3 on the toy and 8/8 on MJX when shipped; the two H100 runs 256/256 in each on MJX."""
+
+
 @pytest.mark.parametrize("backend", ["kinematic", pytest.param("mjx", marks=pytest.mark.slow)])
-def test_shipped_randomized_policy_generalizes(backend, tmp_path):
-    """checkpoints/dmddpg_square_randomized_3seeds was trained with the hole pose drawn per episode
-    (tilt in [-7.5°, 47.5°], position ±0.1 m); its seed 1 assembled 16/16 in each of the four
-    experiments of Sec 5.3 on the toy and 8/8 on MJX when shipped (Table 6)."""
+@pytest.mark.parametrize("name,seed_index", RANDOMIZED)
+def test_shipped_randomized_policy_generalizes(name, seed_index, backend, tmp_path):
+    """Table 6: the randomized-pose actors keep assembling in all four experiments."""
     out = tmp_path / "eval"
-    path = os.path.join(ROOT, "checkpoints", "dmddpg_square_randomized_3seeds")
+    path = os.path.join(ROOT, "checkpoints", name)
     trials = 16 if backend == "kinematic" else 1  # one compiled rollout serves all four experiments
     assert _eval_py().main(["--checkpoint", path, "--backend", backend, "--trials", str(trials),
-                            "--seed-index", "1", "--experiment", "all", "--out", str(out)]) == 0
+                            "--seed-index", str(seed_index), "--experiment", "all", "--out", str(out)]) == 0
     rows = list(csv.DictReader(open(out / "trials.csv")))
     assert sorted({r["experiment"] for r in rows}) == ["1", "2", "3", "4"]
     assert [r["outcome"] for r in rows] == ["success"] * (4 * trials), rows

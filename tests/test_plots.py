@@ -106,3 +106,36 @@ def test_bad_json_line(tmp_path):
         f.write("{not json\n")
     with pytest.raises(plots.PlotError, match="line 3"):
         plots.load_run(path)
+
+
+def test_noise_free_success_overlay_and_time_to_solve():
+    """A real run with --greedy-fraction (the H100 run shipped in checkpoints/): its noise-free
+    success rate is drawn beside the all-env one, and solved_at finds the first chunk >= 90%."""
+    import matplotlib
+    matplotlib.use("Agg")
+
+    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    run = plots.load_run(os.path.join(root, "checkpoints", "dmddpg_square_gpu_mjx"))
+    fig = plots.fig_success_collision([run])
+    legend = [t.get_text() for t in fig.axes[0].get_legend().get_texts()]
+    assert legend == ["DMDDPG", "DMDDPG noise-free actor", "DMDDPG noisy learner"]
+    [hit] = plots.solved_at(run, threshold=0.9)
+    rates = run.metrics["greedy_success_rate"][0]
+    j = int(hit["chunk"]) - 1  # chunks count from 1, one row each
+    assert rates[j] >= 0.9 and not (np.nan_to_num(rates[:j], nan=0.0) >= 0.9).any()
+    assert hit["env_steps"] == run.metrics["env_steps"][0, j]
+    # Never reached, and a run that did not log the key at all.
+    assert plots.solved_at(run, threshold=1.0 + 1e-6) == [None]
+    assert plots.solved_at(run, key="no_such_key") == [None]
+
+
+def test_plots_cli_prints_time_to_solve(capsys, tmp_path):
+    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    path = os.path.join(root, "checkpoints", "dmddpg_square_gpu_mjx")
+    assert plots.main([path, "--out", str(tmp_path), "--solved", "0.9"]) == 0
+    out = capsys.readouterr().out
+    assert "noise-free success rate >= 0.9 first in chunk 4," in out
+    assert "819,200 env steps" in out
+    with pytest.raises(SystemExit) as e:
+        plots.main([path, "--out", str(tmp_path), "--solved", "1.5"])
+    assert e.value.code == 2
