@@ -43,7 +43,16 @@ def test_notebook_runs_on_a_given_run_dir(tmp_path):
     assert "2 seed(s)" in text
 
 
-def test_notebook_runs_without_runs(tmp_path):
+def test_notebook_defaults_to_the_shipped_runs(tmp_path):
     nb = _execute(tmp_path, {"MJX_ASSEMBLY_RUNS": "", "MJX_ASSEMBLY_PLOTS_OUT": ""})
     text = "".join(o.get("text", "") for c in nb.cells for o in c.get("outputs", []))
-    assert "DMDDPG" in text and "DDPG" in text
+    assert "dmddpg_square_gpu_randomized: DMDDPG, task square, 1 seed(s), 388 chunks" in text
+    assert "dmddpg_round_gpu_randomized seed 0: chunk 4," in text  # time to solve, from its metrics
+
+
+def test_notebook_runs_on_synthetic_data(tmp_path):
+    nb = _execute(tmp_path, {"MJX_ASSEMBLY_RUNS": "", "MJX_ASSEMBLY_PLOTS_OUT": "",
+                             "MJX_ASSEMBLY_SYNTHETIC": "1"})
+    text = "".join(o.get("text", "") for c in nb.cells for o in c.get("outputs", []))
+    assert "dmddpg: DMDDPG, task square, 3 seed(s)" in text and "ddpg: DDPG, task square" in text
+    assert "not reached (or no greedy_success_rate logged)" in text
