@@ -4,8 +4,11 @@
     python benchmarks/train_throughput.py --backend kinematic --num-envs 16 64 --preset cpu
 
 For each env count: (1) the env alone, a jitted ``lax.scan`` of vmapped ``env.step`` with random
-actions; (2) the full training chunk of ``make_train`` (env step + replay add + updates). Times
-exclude compilation, which is reported separately. Prints a markdown table (paste into
+actions; (2) the full training chunk of ``make_train`` (env step + replay add + updates); (3) the
+chunk's updates alone (``steps_per_chunk x updates_per_step`` sample-and-update steps on the replay
+that (2) filled). "Time spent learning" is (3)'s share of (2). (1) cannot give that share: MJX's
+cost depends on the actions, and on an H100 the random-action env alone ran *slower* than training
+(benchmarks/RESULTS.md, session 5). Times exclude compilation, which is reported separately. Prints a markdown table (paste into
 benchmarks/RESULTS.md) and optionally writes it as JSON.
 """
 
@@ -49,8 +52,9 @@ def env_alone(env, num_envs: int, steps: int, repeats: int) -> tuple[float, floa
     return compile_s, repeats * steps * num_envs / (time.time() - t)
 
 
-def training(config, env, repeats: int) -> tuple[float, float, float]:
-    """(compile seconds, env steps per second, updates per second) of training chunks past warm-up."""
+def training(config, env, repeats: int):
+    """(compile seconds, env steps per second, updates per second, learner state) of training
+    chunks past warm-up."""
     from mjx_assembly.training import make_train
 
     init, run_chunk = make_train(config, env)
@@ -69,7 +73,37 @@ def training(config, env, repeats: int) -> tuple[float, float, float]:
     dt = time.time() - t
     steps = repeats * config.steps_per_chunk * config.num_envs * config.num_seeds
     updates = repeats * config.steps_per_chunk * config.updates_per_step * config.num_seeds
-    return compile_s, steps / dt, updates / dt
+    return compile_s, steps / dt, updates / dt, state
+
+
+def updates_alone(config, env, state, repeats: int) -> float:
+    """Seconds per chunk of the chunk's updates alone: the same number of replay samples and
+    ``Model.update`` calls as a training chunk, on the replay of ``state`` (one seed)."""
+    from mjx_assembly import replay
+    from mjx_assembly.algorithms import Nets, layout_for_env, make_model
+
+    if config.num_seeds != 1:
+        raise SystemExit("updates_alone measures one seed; run with the preset's num_seeds = 1")
+    model = make_model(config, layout_for_env(config.algo, env), int(env.obs_size), int(env.action_size))
+    n = config.steps_per_chunk * config.updates_per_step
+
+    def run(nets, key):
+        def one(nets, inp):
+            k, j = inp
+            k_sample, k_update = jax.random.split(k)
+            batch = replay.sample(state.replay, k_sample, config.batch_size, config.gamma, config.n_step)
+            return model.update(nets, batch, k_update, state.counters.updates + j)[0], None
+
+        return jax.lax.scan(one, nets, (jax.random.split(key, n), jnp.arange(n)))[0]
+
+    nets = Nets(state.actor, state.global_critic, state.local_critic)
+    compiled = jax.jit(run).lower(nets, jax.random.PRNGKey(2)).compile()
+    nets = jax.block_until_ready(compiled(nets, jax.random.PRNGKey(3)))  # warm
+    t = time.time()
+    for r in range(repeats):
+        nets = compiled(nets, jax.random.PRNGKey(4 + r))
+    jax.block_until_ready(nets)
+    return (time.time() - t) / repeats
 
 
 def main() -> None:
@@ -96,22 +130,25 @@ def main() -> None:
         config = preset(args.preset, **overrides)
         env = build_env(config)
         env_compile, env_sps = env_alone(env, n, args.steps_per_chunk, args.repeats)
-        train_compile, train_sps, ups = training(config, env, args.repeats)
+        train_compile, train_sps, ups, state = training(config, env, args.repeats)
+        chunk_s = config.steps_per_chunk * n / train_sps
+        updates_s = updates_alone(config, env, state, args.repeats)
         rows.append(dict(device=str(jax.devices()[0].device_kind), backend=config.backend, algo=args.algo,
                          num_envs=n, batch_size=config.batch_size, updates_per_step=config.updates_per_step,
                          env_steps_per_sec=env_sps, train_env_steps_per_sec=train_sps,
-                         updates_per_sec=ups, learning_share=1.0 - train_sps / env_sps,
+                         updates_per_sec=ups, train_chunk_s=chunk_s, updates_alone_chunk_s=updates_s,
+                         learning_share=updates_s / chunk_s,
                          env_compile_s=env_compile, train_compile_s=train_compile))
         print(f"done {n} envs", file=sys.stderr, flush=True)
 
     print("| device | backend | algo | envs | batch | upd/step | env alone steps/s | training steps/s "
-          "| updates/s | time spent learning | compile env / train (s) |")
-    print("|---|---|---|---|---|---|---|---|---|---|---|")
+          "| updates/s | chunk: training / updates alone (s) | time spent learning | compile env / train (s) |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|")
     for r in rows:
         print(f"| {r['device']} | {r['backend']} | {r['algo']} | {r['num_envs']} | {r['batch_size']} | "
               f"{r['updates_per_step']} | {r['env_steps_per_sec']:,.0f} | {r['train_env_steps_per_sec']:,.0f} | "
-              f"{r['updates_per_sec']:,.0f} | {r['learning_share']:.0%} | "
-              f"{r['env_compile_s']:.1f} / {r['train_compile_s']:.1f} |")
+              f"{r['updates_per_sec']:,.0f} | {r['train_chunk_s']:.3f} / {r['updates_alone_chunk_s']:.3f} | "
+              f"{r['learning_share']:.0%} | {r['env_compile_s']:.1f} / {r['train_compile_s']:.1f} |")
     if args.json:
         with open(args.json, "w") as f:
             json.dump(rows, f, indent=2)
