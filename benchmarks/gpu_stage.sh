@@ -31,7 +31,9 @@ for stage in "$@"; do case "$stage" in
   env)
     nvidia-smi --query-gpu=name,memory.total,clocks.sm,clocks.max.sm,power.limit --format=csv > "$OUT/gpu.txt" 2>&1; cat "$OUT/gpu.txt"
     step env_square 300 python benchmarks/env_throughput.py --envs 1024 4096 16384 --task square --steps 10 --json "$OUT/env_square.json"
-    [ -n "${ENV_ROUND:-}" ] && step env_round 200 python benchmarks/env_throughput.py --envs 4096 16384 --task round --steps 10 --json "$OUT/env_round.json"
+    if [ -n "${ENV_ROUND:-}" ]; then
+      step env_round 200 python benchmarks/env_throughput.py --envs 4096 16384 --task round --steps 10 --json "$OUT/env_round.json"
+    fi
     ;;
   expert)
     step expert 540 python eval.py --policy expert --task both --experiment all --trials 1024 --out "$OUT/expert"
@@ -41,8 +43,11 @@ for stage in "$@"; do case "$stage" in
     # The gpu preset (paper's observations and rewards) on MJX contact physics; TP_GUIDED=1 adds the
     # guided preset's row.
     step train_tp 200 python benchmarks/train_throughput.py --num-envs ${TP_ENVS:-1024 4096} --json "$OUT/train_tp.json"
-    [ -n "${TP_GUIDED:-}" ] && step train_tp_guided 150 python benchmarks/train_throughput.py --preset gpu_guided \
-      --num-envs 4096 --json "$OUT/train_tp_guided.json"
+    # (An `if`, not `[ ] &&`: a false test as the last command made the stage exit 1.)
+    if [ -n "${TP_GUIDED:-}" ]; then
+      step train_tp_guided 150 python benchmarks/train_throughput.py --preset gpu_guided \
+        --num-envs 4096 --json "$OUT/train_tp_guided.json"
+    fi
     ;;
   scaling)
     step scaling 260 python benchmarks/scaling.py --json "$OUT/scaling.json"
