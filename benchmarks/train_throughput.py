@@ -8,8 +8,8 @@ actions; (2) the full training chunk of ``make_train`` (env step + replay add + 
 chunk's updates alone (``steps_per_chunk x updates_per_step`` sample-and-update steps on the replay
 that (2) filled). "Time spent learning" is (3)'s share of (2). (1) cannot give that share: MJX's
 cost depends on the actions, and on an H100 the random-action env alone ran *slower* than training
-(benchmarks/RESULTS.md, session 5). Times exclude compilation, which is reported separately. Prints a markdown table (paste into
-benchmarks/RESULTS.md) and optionally writes it as JSON.
+(benchmarks/RESULTS.md, session 5). Times exclude compilation, which is reported separately.
+Prints a markdown table (paste into benchmarks/RESULTS.md) and optionally writes it as JSON.
 """
 
 from __future__ import annotations
