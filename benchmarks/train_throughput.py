@@ -77,24 +77,23 @@ def training(config, env, repeats: int):
 
 
 def updates_alone(config, env, state, repeats: int) -> float:
-    """Seconds per chunk of the chunk's updates alone: the same number of replay samples and
-    ``Model.update`` calls as a training chunk, on the replay of ``state`` (one seed)."""
-    from mjx_assembly import replay
+    """Seconds per chunk of the chunk's updates alone: ``steps_per_chunk`` calls of the trainer's
+    own ``make_updates`` step on the replay of ``state`` (one seed), without stepping the envs."""
     from mjx_assembly.algorithms import Nets, layout_for_env, make_model
+    from mjx_assembly.training import make_updates
 
     if config.num_seeds != 1:
         raise SystemExit("updates_alone measures one seed; run with the preset's num_seeds = 1")
     model = make_model(config, layout_for_env(config.algo, env), int(env.obs_size), int(env.action_size))
-    n = config.steps_per_chunk * config.updates_per_step
+    updates = make_updates(config, model)
 
     def run(nets, key):
         def one(nets, inp):
-            k, j = inp
-            k_sample, k_update = jax.random.split(k)
-            batch = replay.sample(state.replay, k_sample, config.batch_size, config.gamma, config.n_step)
-            return model.update(nets, batch, k_update, state.counters.updates + j)[0], None
+            k, i = inp
+            return updates(nets, state.replay, k, state.counters.updates + i * config.updates_per_step)[0], None
 
-        return jax.lax.scan(one, nets, (jax.random.split(key, n), jnp.arange(n)))[0]
+        steps = config.steps_per_chunk
+        return jax.lax.scan(one, nets, (jax.random.split(key, steps), jnp.arange(steps)))[0]
 
     nets = Nets(state.actor, state.global_critic, state.local_critic)
     compiled = jax.jit(run).lower(nets, jax.random.PRNGKey(2)).compile()

@@ -392,6 +392,26 @@ def _outcome_keys(env_metrics: dict) -> list[str]:
     return [k for k in ("success", "collision", "out_of_workspace", "nan") if k in env_metrics]
 
 
+def make_updates(config: TrainConfig, model, sample_fn: Callable = replay.sample
+                 ) -> Callable[[Nets, Any, jax.Array, jax.Array], tuple[Nets, dict]]:
+    """``updates(nets, replay_state, key, first_update) -> (nets, mean update metrics)``: the
+    ``config.updates_per_step`` sample-and-update steps of one vector step, scanned (not jitted).
+    ``first_update`` numbers the first of them (the policy delay counts updates)."""
+
+    def updates(nets: Nets, rb, key: jax.Array, first_update: jax.Array) -> tuple[Nets, dict]:
+        def one(nets, inp):
+            k, j = inp
+            k_sample, k_update = jax.random.split(k)
+            batch = sample_fn(rb, k_sample, config.batch_size, config.gamma, config.n_step)
+            return model.update(nets, batch, k_update, first_update + j)
+
+        keys = jax.random.split(key, config.updates_per_step)
+        nets, metrics = jax.lax.scan(one, nets, (keys, jnp.arange(config.updates_per_step)))
+        return nets, jax.tree.map(jnp.mean, metrics)
+
+    return updates
+
+
 def make_train(config: TrainConfig, env, sample_fn: Callable = replay.sample
                ) -> tuple[Callable[[jax.Array], LearnerState],
                           Callable[[LearnerState], tuple[LearnerState, dict]]]:
@@ -466,17 +486,7 @@ def make_train(config: TrainConfig, env, sample_fn: Callable = replay.sample
             action = jnp.where(expert_env[:, None] > 0, guided, action)
         return action, noise
 
-    def updates(nets: Nets, rb, key, first_update):
-        def one(carry, inp):
-            nets = carry
-            k, j = inp
-            k_sample, k_update = jax.random.split(k)
-            batch = sample_fn(rb, k_sample, config.batch_size, config.gamma, config.n_step)
-            return model.update(nets, batch, k_update, first_update + j)
-
-        keys = jax.random.split(key, config.updates_per_step)
-        nets, metrics = jax.lax.scan(one, nets, (keys, jnp.arange(config.updates_per_step)))
-        return nets, jax.tree.map(jnp.mean, metrics)
+    updates = make_updates(config, model, sample_fn)
 
     loss_keys = ("loss/critic_global", "loss/critic_local", "loss/actor", "q/mean")
     if config.bc_weight > 0:
