@@ -470,10 +470,8 @@ def main(argv: list[str] | None = None) -> int:
         p.error(str(e))
     for path in save_figures(runs, args.out, smooth=args.smooth, dpi=args.dpi):
         print(f"plots: wrote {path}")
-    for run in runs:
+    for run in (r for r in runs if "greedy_success_rate" in r.metrics):
         for s, hit in enumerate(solved_at(run, threshold=args.solved)):
-            if "greedy_success_rate" not in run.metrics:
-                break
             where = f"{run.path}" + (f" seed {s}" if run.num_seeds > 1 else "")
             if hit is None:
                 print(f"plots: {where}: noise-free success rate never reached {args.solved:g}")

@@ -8,6 +8,8 @@ import pytest
 
 from mjx_assembly import plots
 
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+
 
 @pytest.fixture(scope="module")
 def run_dirs(tmp_path_factory):
@@ -114,8 +116,7 @@ def test_noise_free_success_overlay_and_time_to_solve():
     import matplotlib
     matplotlib.use("Agg")
 
-    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-    run = plots.load_run(os.path.join(root, "checkpoints", "dmddpg_square_gpu_mjx"))
+    run = plots.load_run(os.path.join(ROOT, "checkpoints", "dmddpg_square_gpu_mjx"))
     fig = plots.fig_success_collision([run])
     legend = [t.get_text() for t in fig.axes[0].get_legend().get_texts()]
     assert legend == ["DMDDPG", "DMDDPG noise-free actor", "DMDDPG noisy learner"]
@@ -130,8 +131,7 @@ def test_noise_free_success_overlay_and_time_to_solve():
 
 
 def test_plots_cli_prints_time_to_solve(capsys, tmp_path):
-    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-    path = os.path.join(root, "checkpoints", "dmddpg_square_gpu_mjx")
+    path = os.path.join(ROOT, "checkpoints", "dmddpg_square_gpu_mjx")
     assert plots.main([path, "--out", str(tmp_path), "--solved", "0.9"]) == 0
     out = capsys.readouterr().out
     assert "noise-free success rate >= 0.9 first in chunk 4," in out
