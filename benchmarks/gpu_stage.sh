@@ -27,6 +27,28 @@ step() {  # step NAME SECONDS CMD...
   echo "=== $name rc=$rc in $((SECONDS - t0))s"
   grep -v '^Failed to import' "$OUT/$name.log" | tail -n 25
 }
+# learn_and_eval PREFIX DEFAULT_EXPERIMENT DEFAULT_SECONDS DEFAULT_EVAL_SECONDS BACKEND_FLAGS RUN_FLAGS:
+# train guided DMDDPG into runs/PREFIX_<task>_e<experiment>[_TAG], export the actor under $OUT and
+# evaluate it on MJX in all four experiments. TASK, EXPERIMENT, TAG, LEARN_SECONDS, EVAL_SECONDS,
+# TRIALS, GREEDY, EXTRA (e.g. the hole-pose flags) and RESUME come from the environment.
+learn_and_eval() {
+  local prefix=$1 exp=${EXPERIMENT:-$2} secs=${LEARN_SECONDS:-$3} eval_secs=${EVAL_SECONDS:-$4}
+  local backend_flags=$5 run_flags=$6 task=${TASK:-square} setup
+  local name="${prefix}_${task}_e$exp${TAG:+_$TAG}"
+  local run="runs/$name" policy="$OUT/${name}_policy"
+  # 1/16 of the envs act without noise: metrics.jsonl's greedy_success_rate over time gives the
+  # time to solve. A resumed run keeps its stored config: only the time budget (and resumable
+  # flags in EXTRA). --max-seconds ends training cleanly after a chunk (with a checkpoint); the
+  # timeout is a backstop.
+  if [ -n "${RESUME:-}" ]; then setup="--resume"
+  else setup="--preset gpu_guided $backend_flags --task $task --experiment $exp $run_flags --greedy-fraction ${GREEDY:-0.0625}"; fi
+  step "$name" $((secs + 120)) python train.py $setup --out "$run" --no-progress \
+    --max-seconds "$secs" ${EXTRA:-}
+  # The run directory holds GiBs of replay; what comes back is the actor, its config and metrics.
+  python -m mjx_assembly.checkpointing export "$run" "$policy"
+  step "${name}_eval" "$eval_secs" python eval.py --checkpoint "$policy" --backend mjx \
+    --experiment all --trials ${TRIALS:-256} --out "$policy/eval_mjx"
+}
 for stage in "$@"; do case "$stage" in
   env)
     nvidia-smi --query-gpu=name,memory.total,clocks.sm,clocks.max.sm,power.limit --format=csv > "$OUT/gpu.txt" 2>&1; cat "$OUT/gpu.txt"
@@ -53,38 +75,15 @@ for stage in "$@"; do case "$stage" in
     step scaling 260 python benchmarks/scaling.py --json "$OUT/scaling.json"
     ;;
   learn)
-    # Guided DMDDPG on MJX contact physics. TASK / EXPERIMENT / TAG / EXTRA as for learn_kin (the
-    # hole-pose flags go in EXTRA); the defaults are the fixed square hole.
-    task=${TASK:-square}; exp=${EXPERIMENT:-1}; name="gpu_mjx_${task}_e$exp${TAG:+_$TAG}"
-    run="runs/$name"; policy="$OUT/${name}_policy"
-    secs=${LEARN_SECONDS:-360}
-    if [ -n "${RESUME:-}" ]; then setup="--resume"
-    else setup="--preset gpu_guided --task $task --experiment $exp --checkpoint-every 5 --greedy-fraction ${GREEDY:-0.0625}"; fi
-    step "$name" $((secs + 120)) python train.py $setup --out "$run" --no-progress \
-      --max-seconds "$secs" ${EXTRA:-}
-    # The run directory holds GiBs of replay; what comes back is the actor, its config and metrics.
-    python -m mjx_assembly.checkpointing export "$run" "$policy"
-    step "${name}_eval" ${EVAL_SECONDS:-180} python eval.py --checkpoint "$policy" --backend mjx \
-      --experiment all --trials ${TRIALS:-256} --out "$policy/eval_mjx"
+    # Guided DMDDPG on MJX contact physics; the defaults are the fixed square hole.
+    learn_and_eval gpu_mjx 1 360 180 "" "--checkpoint-every 5"
     ;;
   learn_kin)
     # Train on the kinematic toy (rigid walls, no dynamics: far more updates per second) with the
     # hole pose randomized, then test on MJX contact physics in all four experiments (Table 6).
     # A toy-trained actor transferred to MJX on the CPU (benchmarks/LEVERS_CPU.md, run H).
-    task=${TASK:-square}; exp=${EXPERIMENT:-4}; name="gpu_kin_${task}_e$exp${TAG:+_$TAG}"
-    run="runs/$name"; policy="$OUT/${name}_policy"
-    # 1/16 of the envs act without noise: metrics.jsonl's greedy_success_rate over time gives the
-    # time to solve. --max-seconds ends training cleanly after a chunk (with a checkpoint); the
-    # timeout is a backstop.
-    secs=${LEARN_SECONDS:-300}
-    # A resumed run keeps its stored config: only the time budget (and resumable flags in EXTRA).
-    if [ -n "${RESUME:-}" ]; then setup="--resume"
-    else setup="--preset gpu_guided --backend kinematic --task $task --experiment $exp --checkpoint-every 20 --total-episodes ${EPISODES:-2000000} --greedy-fraction ${GREEDY:-0.0625}"; fi
-    step "$name" $((secs + 120)) python train.py $setup --out "$run" --no-progress \
-      --max-seconds "$secs" ${EXTRA:-}
-    python -m mjx_assembly.checkpointing export "$run" "$policy"
-    step "${name}_eval" ${EVAL_SECONDS:-240} python eval.py --checkpoint "$policy" --backend mjx \
-      --experiment all --trials ${TRIALS:-256} --out "$policy/eval_mjx"
+    learn_and_eval gpu_kin 4 300 240 "--backend kinematic" \
+      "--checkpoint-every 20 --total-episodes ${EPISODES:-2000000}"
     ;;
   *) echo "unknown stage $stage"; exit 2 ;;
 esac; done
