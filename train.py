@@ -284,7 +284,7 @@ def main(argv: list[str] | None = None) -> int:
                and (args.max_chunks is None or chunk < args.max_chunks)):
             t0 = time.time()
             state, metrics = compiled(state)
-            row = chunk_row(metrics)  # blocks until the chunk is done
+            row = chunk_row(metrics, config.num_envs)  # blocks until the chunk is done
             dt = time.time() - t0
             chunk += 1
             row = {"chunk": chunk, "wall_time": wall_offset + time.time() - start,

@@ -85,5 +85,24 @@ for stage in "$@"; do case "$stage" in
     learn_and_eval gpu_kin 4 300 240 "--backend kinematic" \
       "--checkpoint-every 20 --total-episodes ${EPISODES:-2000000}"
     ;;
+  compare)
+    # The three algorithms on one wall-clock budget (CMP_SECONDS each, after its compile), SEEDS
+    # learners each side by side, guided preset on the kinematic toy, fixed square hole. The actors
+    # come back for evaluation (kinematic and CPU-MJX, one deterministic trial per seed).
+    for a in ${ALGOS:-dmddpg maddpg ddpg}; do
+      step "kin_$a" $((${CMP_SECONDS:-75} + 120)) python train.py --preset gpu_guided --backend kinematic \
+        --task square --experiment 1 --algo "$a" --num-seeds ${SEEDS:-3} --greedy-fraction 0.0625 \
+        --max-seconds ${CMP_SECONDS:-75} --out "runs/kin_$a" --no-progress
+      python -m mjx_assembly.checkpointing export "runs/kin_$a" "$OUT/kin_${a}_policy"
+    done
+    ;;
+  unguided)
+    # The paper's setting (no expert envs, no BC; observations, actions and rewards of the gpu
+    # preset) at GPU scale on the kinematic toy: does anything learn?
+    step gpu_unguided $((${LEARN_SECONDS:-240} + 120)) python train.py --preset gpu --backend kinematic \
+      --task square --greedy-fraction 0.0625 --max-seconds ${LEARN_SECONDS:-240} --out runs/gpu_unguided \
+      --no-progress ${EXTRA:-}
+    python -m mjx_assembly.checkpointing export runs/gpu_unguided "$OUT/gpu_unguided_policy"
+    ;;
   *) echo "unknown stage $stage"; exit 2 ;;
 esac; done

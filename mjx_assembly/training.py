@@ -553,7 +553,9 @@ def make_train(config: TrainConfig, env, sample_fn: Callable = replay.sample
         c = ls.counters
         out = {
             "episodes": c.episodes,
-            "env_steps": c.vector_steps * num_envs,  # int32: fine below 2^31 env steps per seed
+            # Multiplied by the env count on the host (chunk_row): the int32 product would wrap
+            # after 2^31 env steps per seed, about 107 minutes at the toy's 335,000 steps/s.
+            "vector_steps": c.vector_steps,
             "updates": c.updates,
             "episodes_this_chunk": finished,
             "mean_episode_return": per_episode(total["return_sum"]),
@@ -614,11 +616,14 @@ def exploration_scales(config: TrainConfig) -> np.ndarray:
     return scales
 
 
-def chunk_row(metrics: dict) -> dict:
-    """Device chunk metrics → JSON-ready values (floats or lists per seed; NaN → None)."""
+def chunk_row(metrics: dict, num_envs: int) -> dict:
+    """Device chunk metrics → JSON-ready values (floats or lists per seed; NaN → None), with the
+    chunk's ``vector_steps`` turned into ``env_steps`` (Python ints: no int32 wrap-around)."""
     row = {}
     for k, v in metrics.items():
         a = np.asarray(v)
+        if k == "vector_steps":
+            k, a = "env_steps", a.astype(np.int64) * num_envs
         if a.ndim == 0:
             x = a.item()
             row[k] = None if isinstance(x, float) and math.isnan(x) else x

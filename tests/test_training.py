@@ -38,7 +38,7 @@ def test_scanned_chunk_equals_steps_run_one_by_one():
                  scanned, stepped)
     # The learner moved, the replay holds the stepped transitions.
     assert not np.allclose(jax.tree.leaves(scanned.actor.params)[0], jax.tree.leaves(state0.actor.params)[0])
-    row = chunk_row(metrics)
+    row = chunk_row(metrics, _tiny().num_envs)
     for key in ("episodes", "env_steps", "mean_episode_return", "cumulative_average_return", "success_rate",
                 "collision_rate", "out_of_workspace_rate", "episode_length", "reward/distance",
                 "loss/critic_global", "loss/critic_local", "loss/actor", "q/mean"):
@@ -48,14 +48,23 @@ def test_scanned_chunk_equals_steps_run_one_by_one():
 
 def test_num_seeds_vmaps_the_whole_learner():
     env = FakeEnv()
-    init, run = make_train(_tiny(algo="ddpg", num_seeds=2, steps_per_chunk=4), env)
+    config = _tiny(algo="ddpg", num_seeds=2, steps_per_chunk=4)
+    init, run = make_train(config, env)
     state = jax.jit(init)(jax.random.PRNGKey(0))
     assert state.replay.data.obs.shape[:3] == (2, 20, 3)  # [seed, T, E]
     state, metrics = jax.jit(run)(state)
-    row = chunk_row(metrics)
+    row = chunk_row(metrics, config.num_envs)
+    assert row["env_steps"] == [4 * config.num_envs] * 2
     assert isinstance(row["loss/actor"], list) and len(row["loss/actor"]) == 2
     a, b = (jax.tree.leaves(state.actor.params)[0][i] for i in range(2))
     assert not np.allclose(a, b)  # independent seeds
+
+
+def test_chunk_row_counts_env_steps_past_int32():
+    # 2^30 vector steps of 4096 envs: the device's int32 product would have wrapped.
+    row = chunk_row({"vector_steps": np.int32(2**30), "success_rate": np.float32(np.nan),
+                     "episodes": np.array([3, 4], np.int32)}, 4096)
+    assert row == {"env_steps": 2**42, "success_rate": None, "episodes": [3, 4]}
 
 
 @pytest.mark.parametrize("bad, field", [
@@ -104,7 +113,7 @@ def test_learns_on_kinematic_toy(algo):
     returns = []
     for _ in range(LEARN_CHUNKS):
         state, metrics = run_chunk(state)
-        returns.append(chunk_row(metrics)["mean_episode_return"])
+        returns.append(chunk_row(metrics, cfg.num_envs)["mean_episode_return"])
     first = np.mean(returns[:3])
     best = max(np.mean(returns[i:i + 3]) for i in range(5, LEARN_CHUNKS - 2))
     assert first < -80, returns
