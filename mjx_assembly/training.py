@@ -392,6 +392,28 @@ def _outcome_keys(env_metrics: dict) -> list[str]:
     return [k for k in ("success", "collision", "out_of_workspace", "nan") if k in env_metrics]
 
 
+def _group_sums(prefix: str, finished: jax.Array, env_metrics: dict) -> dict:
+    """One vector step's sums over the episodes a group of envs just finished (``finished``:
+    ``[E]`` 0/1), keyed ``<prefix>_finished`` and ``<prefix>_<metric>_sum``."""
+    sums = {f"{prefix}_finished": jnp.sum(finished)}
+    for k in ("episode_return", "episode_length", "success", "collision"):
+        if k in env_metrics:
+            sums[f"{prefix}_{k}_sum"] = jnp.sum(finished * env_metrics[k])
+    return sums
+
+
+def _group_rates(prefix: str, total: dict) -> dict:
+    """A chunk's ``_group_sums`` → ``<prefix>_episodes_this_chunk``, ``_mean_episode_return``,
+    ``_episode_length`` and ``_<outcome>_rate`` (NaN where the group finished no episode)."""
+    finished = total[f"{prefix}_finished"]
+    per = _per(finished)
+    names = {"episode_return": "mean_episode_return", "episode_length": "episode_length",
+             "success": "success_rate", "collision": "collision_rate"}
+    return {f"{prefix}_episodes_this_chunk": finished,
+            **{f"{prefix}_{name}": per(total[f"{prefix}_{k}_sum"])
+               for k, name in names.items() if f"{prefix}_{k}_sum" in total}}
+
+
 def make_updates(config: TrainConfig, model, sample_fn: Callable = replay.sample
                  ) -> Callable[[Nets, Any, jax.Array, jax.Array], tuple[Nets, dict]]:
     """``updates(nets, replay_state, key, first_update) -> (nets, mean update metrics)``: the
@@ -433,6 +455,8 @@ def make_train(config: TrainConfig, env, sample_fn: Callable = replay.sample
     learner_env = 1.0 - expert_env
     # Noise-free actor envs (greedy_fraction), the last ones; a subset of the learner's.
     greedy_env = jnp.asarray(np.arange(num_envs) >= num_envs - config.num_greedy_envs, jnp.float32)
+    # Env groups with their own chunk metrics (learner_*, greedy_*) beside the all-env ones.
+    env_groups = {"learner": learner_env, **({"greedy": greedy_env} if config.num_greedy_envs else {})}
     noise_scale = jnp.asarray(exploration_scales(config), jnp.float32)[:, None]
     if config.uses_expert:
         from mjx_assembly.expert import make_expert  # needs the real env (servo targets, hole pose)
@@ -519,17 +543,8 @@ def make_train(config: TrainConfig, env, sample_fn: Callable = replay.sample
             "length_sum": jnp.sum(done * m["episode_length"]),
             "learning": learning.astype(jnp.float32),
             **{f"{k}_sum": jnp.sum(done * m[k]) for k in _outcome_keys(m)},
-            # The learner's own envs only (all envs unless expert_fraction > 0).
-            "learner_finished": jnp.sum(learner_env * done),
-            "learner_return_sum": jnp.sum(learner_env * done * m["episode_return"]),
-            "learner_success_sum": jnp.sum(learner_env * done * m["success"]) if "success" in m
-            else jnp.zeros(()),
-            **({"greedy_finished": jnp.sum(greedy_env * done),
-                "greedy_return_sum": jnp.sum(greedy_env * done * m["episode_return"]),
-                "greedy_length_sum": jnp.sum(greedy_env * done * m["episode_length"]),
-                **{f"greedy_{k}_sum": jnp.sum(greedy_env * done * m[k])
-                   for k in ("success", "collision") if k in m}}
-               if config.num_greedy_envs else {}),
+            **{k: v for prefix, mask in env_groups.items()
+               for k, v in _group_sums(prefix, mask * done, m).items()},
             **{k: jnp.mean(v) for k, v in m.items() if k.startswith("reward/")},
             **{k: v * learning for k, v in losses.items()},
         }
@@ -563,20 +578,8 @@ def make_train(config: TrainConfig, env, sample_fn: Callable = replay.sample
                                                    jnp.nan),
             "episode_length": per_episode(total["length_sum"]),
         }
-        lf = total["learner_finished"]
-        per_learner = _per(lf)
-        out["learner_episodes_this_chunk"] = lf
-        out["learner_mean_episode_return"] = per_learner(total["learner_return_sum"])
-        out["learner_success_rate"] = per_learner(total["learner_success_sum"])
-        if config.num_greedy_envs:
-            gf = total["greedy_finished"]
-            per_greedy = _per(gf)
-            out["greedy_episodes_this_chunk"] = gf
-            out["greedy_mean_episode_return"] = per_greedy(total["greedy_return_sum"])
-            out["greedy_episode_length"] = per_greedy(total["greedy_length_sum"])
-            for k in ("success", "collision"):
-                if f"greedy_{k}_sum" in total:
-                    out[f"greedy_{k}_rate"] = per_greedy(total[f"greedy_{k}_sum"])
+        for prefix in env_groups:
+            out.update(_group_rates(prefix, total))
         for k in ("success", "collision", "out_of_workspace", "nan"):
             if f"{k}_sum" in total:
                 name = "nan_rate" if k == "nan" else f"{k}_rate"
