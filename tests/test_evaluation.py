@@ -296,11 +296,31 @@ def test_shipped_policies_still_assemble(name, backend, tmp_path):
     assert all(float(r["time_s"]) < 20.0 for r in rows)
 
 
+COMPARED = ("dmddpg_square_gpu_cmp", "maddpg_square_gpu_cmp", "ddpg_square_gpu_cmp")
+"""The three algorithms trained side by side on the H100 (3 seeds each, 75 s; benchmarks/RESULTS.md,
+session 6). Not every seed assembles (MADDPG's seed 1 hovers at the entrance), so each seed must
+reproduce the outcome it shipped with: the deterministic toy rollout of the paper's start pose."""
+
+
+@pytest.mark.parametrize("name", COMPARED)
+def test_shipped_comparison_reproduces_its_eval(name, tmp_path):
+    out = tmp_path / "eval"
+    path = os.path.join(ROOT, "checkpoints", name)
+    assert _eval_py().main(["--checkpoint", path, "--backend", "kinematic", "--trials", "1",
+                            "--experiment", "1", "--out", str(out)]) == 0
+    shipped = {}
+    for r in csv.DictReader(open(os.path.join(path, "eval_cpu_kin", "trials.csv"))):
+        shipped.setdefault(r["seed"], (r["outcome"], r["steps"]))
+    rows = list(csv.DictReader(open(out / "trials.csv")))
+    assert {r["seed"]: (r["outcome"], r["steps"]) for r in rows} == shipped
+
+
 RANDOMIZED = (("dmddpg_square_randomized_3seeds", 1), ("dmddpg_square_gpu_randomized", 0),
-              ("dmddpg_round_gpu_randomized", 0))
+              ("dmddpg_round_gpu_randomized", 0), ("dmddpg_square_gpu_mjx_randomized", 0))
 """(folder, seed index) of the actors trained with the hole pose drawn per episode (tilt in
 [-7.5°, 47.5°], position ±0.1 m): the CPU run's seed 1 assembled 16/16 in each experiment of
-Sec 5.3 on the toy and 8/8 on MJX when shipped; the two H100 runs 256/256 in each on MJX."""
+Sec 5.3 on the toy and 8/8 on MJX when shipped; the three H100 runs (two on the toy, one on MJX)
+256/256 in each on MJX."""
 
 
 @pytest.mark.parametrize("backend", ["kinematic", pytest.param("mjx", marks=pytest.mark.slow)])
