@@ -109,10 +109,15 @@ def summary(rows: Iterable[dict]) -> str:
         return "no chunks run"
     first, last = rows[0], rows[-1]
     fmt = lambda v: "n/a" if v is None else f"{v:.2f}"
+    # With episodes longer than a chunk (the paper's 1,000 steps, 50-step chunks) the last chunk
+    # often ends none: report the rates of the last chunk that did.
+    ended = [r for r in rows if _mean(r["mean_episode_return"]) is not None]
+    recent = ended[-1] if ended else last
+    where = "last chunk" if recent is last else f"chunk {recent['chunk']}, the last with an episode ending"
     return (f"{_total(last['episodes'])} episodes, {_total(last['env_steps'])} env steps in "
             f"{last['wall_time']:.0f} s; mean episode return {fmt(_mean(first['mean_episode_return']))}"
-            f" (first chunk) -> {fmt(_mean(last['mean_episode_return']))} (last chunk); success rate "
-            f"{fmt(_mean(last['success_rate']))}; cumulative average return "
+            f" (first chunk) -> {fmt(_mean(recent['mean_episode_return']))} ({where}); success rate "
+            f"{fmt(_mean(recent['success_rate']))}; cumulative average return "
             f"{fmt(_mean(last['cumulative_average_return']))}"
-            + (f"; greedy success rate {fmt(_mean(last['greedy_success_rate']))}"
-               if "greedy_success_rate" in last else ""))
+            + (f"; greedy success rate {fmt(_mean(recent['greedy_success_rate']))}"
+               if "greedy_success_rate" in recent else ""))
