@@ -87,13 +87,13 @@ for stage in "$@"; do case "$stage" in
     ;;
   compare)
     # The three algorithms on one wall-clock budget (CMP_SECONDS each, after its compile), SEEDS
-    # learners each side by side, guided preset on the kinematic toy; TASK, EXPERIMENT, SEED (the
+    # learners each side by side, guided preset on the kinematic toy; TASK, EXPERIMENT, GREEDY, SEED (the
     # first seed), TAG and EXTRA as in learn. The actors come back for evaluation.
     for a in ${ALGOS:-dmddpg maddpg ddpg}; do
       name="kin_$a${TAG:+_$TAG}"
       step "$name" $((${CMP_SECONDS:-75} + 120)) python train.py --preset gpu_guided --backend kinematic \
         --task ${TASK:-square} --experiment ${EXPERIMENT:-1} --algo "$a" --seed ${SEED:-0} \
-        --num-seeds ${SEEDS:-3} --greedy-fraction 0.0625 --max-seconds ${CMP_SECONDS:-75} \
+        --num-seeds ${SEEDS:-3} --greedy-fraction ${GREEDY:-0.0625} --max-seconds ${CMP_SECONDS:-75} \
         --out "runs/$name" --no-progress ${EXTRA:-}
       python -m mjx_assembly.checkpointing export "runs/$name" "$OUT/${name}_policy"
     done
