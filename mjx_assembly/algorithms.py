@@ -237,6 +237,10 @@ def make_model(config: "TrainConfig", layout: AgentLayout, obs_size: int, action
             scale = jax.lax.stop_gradient(jnp.abs(g_term) + config.local_critic_weight * jnp.abs(l_term))
             rl = rl / jnp.maximum(scale, 1e-3)
         loss = rl
+        if config.action_penalty > 0:
+            penalty = jnp.mean(jnp.sum(policy(actor_params, batch.obs) ** 2, axis=-1))
+            loss = loss + config.action_penalty * penalty
+            metrics["loss/action_penalty"] = penalty
         if config.bc_weight > 0:
             if batch.expert_action is None:
                 raise ValueError("bc_weight > 0 needs expert labels in the batch (Batch.expert_action)")

@@ -94,6 +94,12 @@ class EnvConfig:
     benchmarks/LEVERS_CPU.md); at 1 mm per unit the same error is 0.0035 mm. The axial scale stays
     coarse so the insertion is no slower."""
 
+    fine_rotation_step: float = 0.0
+    """'cartesian' only: tip rotation per step at action ±1 in the same region as
+    ``fine_lateral_step``, rad; 0 keeps ``max_rotation_step`` everywhere (default). Inside the bore
+    the shaft tolerates about 0.4 mm / 100 mm ≈ 0.23° of tilt: at 2° per unit any exploratory
+    rotation there collides, so a learner without demonstrations never sees an insertion."""
+
     fine_lateral_radius: float = 0.002
     """Lateral distance from the hole's axis, m, inside which ``fine_lateral_step`` applies."""
 
@@ -160,6 +166,17 @@ class EnvConfig:
     """Weight of potential-based shaping γΦ(s') − Φ(s) with Φ = −distance(tip, entrance)/VS (Ng et
     al. 1999; keeps the optimal policy). 0 in the paper preset."""
 
+    shaping_target_depth: float = 0.0
+    """Depth below the entrance, m, of the point the shaping potential measures the distance to. 0:
+    the entrance P_G itself, as Eq 24-25 measure; then the potential *falls* as the shaft goes down
+    the bore, so a learner without demonstrations is paid to stop at the entrance. The
+    ``success_depth`` makes every millimetre towards the assembled pose pay."""
+
+    shaping_orientation: float = 0.0
+    """Weight per rad of orientation error in the shaping potential (0: position only). Outside the
+    virtual sphere no term of Eq 21-30 rewards turning the shaft towards the hole's axis, and the
+    paper's start is 120° off it."""
+
     gamma: float = 0.99
     """Discount used by the potential-based shaping term (must match the learner's γ)."""
 
@@ -207,6 +224,38 @@ class EnvConfig:
     start_noise: float = 0.0
     """Half-range in rad of uniform per-joint noise added to the start pose."""
 
+    # --- start-state curriculum (not in the paper; off in the paper preset) ---
+    start_curriculum: bool = False
+    """Start episodes between the goal and the paper's start pose (a reverse curriculum that needs
+    no demonstrations): a draw u ~ U(0, d), d the difficulty in ``State.info`` that the trainer
+    raises as the success rate rises, places the tip on the hole axis from just short of the
+    success depth (u = 0) up to ``curriculum_top_height`` above the entrance (u = ``curriculum_axis_share``),
+    aligned with the hole, by inverse kinematics of the drawn hole pose; beyond that the joints
+    blend towards ``start_qpos``, reached at u = 1. A share ``curriculum_paper_prob`` of episodes
+    starts at ``start_qpos`` whatever d. Evaluation switches this off."""
+
+    curriculum_top_height: float = 0.03
+    """Height above the entrance, m, where the along-axis part of the curriculum ends."""
+
+    curriculum_axis_share: float = 0.5
+    """Share of the difficulty range spent on the hole axis; the rest blends towards the start."""
+
+    curriculum_bore_margin: float = 0.008
+    """The deepest start lies this far short of ``success_depth``, m: one full axial step
+    (``max_translation_step``, 10 mm) from there lands between the success depth and the bottom 5 mm
+    below it. From deeper, the step that reaches the success depth hits the bottom, and the easiest
+    level would teach the learner not to push."""
+
+    curriculum_lateral_slope: float = 0.2
+    """Above the entrance, a start is shifted sideways by up to this times its height (a cone
+    that opens upwards, so that aiming at the entrance is learnt, not only descending)."""
+
+    curriculum_joint_noise: float = 0.05
+    """Uniform per-joint noise, rad, on the blended starts, scaled by how far the blend went."""
+
+    curriculum_paper_prob: float = 0.2
+    """Share of episodes that start at ``start_qpos`` whatever the difficulty."""
+
     def __post_init__(self) -> None:
         for field in dataclasses.fields(self):
             if field.type == "bool" and not isinstance(getattr(self, field.name), bool):
@@ -236,6 +285,9 @@ class EnvConfig:
         if not 0.0 <= self.fine_lateral_step <= self.max_translation_step:
             raise ConfigError(f"fine_lateral_step must lie in [0, max_translation_step = "
                               f"{self.max_translation_step}], got {self.fine_lateral_step}")
+        if not 0.0 <= self.fine_rotation_step <= self.max_rotation_step:
+            raise ConfigError(f"fine_rotation_step must lie in [0, max_rotation_step = "
+                              f"{self.max_rotation_step}], got {self.fine_rotation_step}")
         if not (self.fine_lateral_radius > 0 and self.fine_lateral_height > 0):
             raise ConfigError("fine_lateral_radius and fine_lateral_height must be > 0")
         if self.max_translation_step > 0.05 or self.max_rotation_step > math.radians(10):
@@ -254,11 +306,23 @@ class EnvConfig:
         if len(self.hole_pos) != 3 or len(self.hole_pos_range) != 2:
             raise ConfigError("hole_pos needs (x, y, z) and hole_pos_range needs (dx, dy)")
         for name in ("hole_pos_range", "start_noise", "hole_tilt_range", "hole_yaw_range",
-                     "shaping_potential"):
+                     "shaping_potential", "shaping_orientation", "curriculum_lateral_slope",
+                     "curriculum_joint_noise"):
             value = getattr(self, name)
             values = value if isinstance(value, tuple) else (value,)
             if any(v < 0 for v in values):
                 raise ConfigError(f"{name} must be >= 0, got {value}")
+        if not 0.0 < self.curriculum_axis_share < 1.0:
+            raise ConfigError(f"curriculum_axis_share must lie in (0, 1), got {self.curriculum_axis_share}")
+        if not 0.0 <= self.curriculum_paper_prob <= 1.0:
+            raise ConfigError(f"curriculum_paper_prob must lie in [0, 1], got {self.curriculum_paper_prob}")
+        if not 0.0 < self.curriculum_bore_margin < self.success_depth:
+            raise ConfigError(f"curriculum_bore_margin must lie in (0, success_depth), got "
+                              f"{self.curriculum_bore_margin}")
+        if not self.curriculum_top_height > 0:
+            raise ConfigError(f"curriculum_top_height must be > 0, got {self.curriculum_top_height}")
+        if not 0.0 <= self.shaping_target_depth <= self.hole_depth:
+            raise ConfigError(f"shaping_target_depth must lie in [0, hole_depth], got {self.shaping_target_depth}")
         if abs(self.hole_tilt) > math.radians(60):
             raise ConfigError("hole_tilt beyond 60° leaves the arm's reachable approach directions")
 

@@ -98,6 +98,8 @@ class AssemblyEnv:
         self.joint_range = np.array([m.jnt_range[m.joint(n).id] for n in scene.JOINT_NAMES],
                                     dtype=np.float32)
         self._start_qpos = np.asarray(config.start_qpos, dtype=np.float32)
+        if config.start_curriculum:
+            self._ik_seed = self._nominal_aligned_qpos()
 
         self.action_size = 6
         self.agent_action_indices = AGENT_ACTION_INDICES
@@ -115,6 +117,21 @@ class AssemblyEnv:
             self._init_data = KinematicData(
                 qpos=jnp.asarray(self._start_qpos), qvel=jnp.zeros(6), mocap_pos=jnp.zeros((1, 3)),
                 mocap_quat=jnp.array([[1.0, 0, 0, 0]]), sensordata=jnp.zeros(6), time=jnp.zeros(()))
+
+    def _nominal_aligned_qpos(self) -> np.ndarray:
+        """Joint angles with the tip aligned ``curriculum_top_height`` above the nominal hole: the
+        seed from which every curriculum start is solved (a few Newton steps reach any drawn pose)."""
+        c = self.config
+        rot = kinematics.quaternion_to_rotation(
+            kinematics.axis_angle_quaternion([1.0, 0.0, 0.0], c.hole_tilt))
+        target = jnp.asarray(c.hole_pos, jnp.float32) + rot @ jnp.array([0.0, 0.0, c.curriculum_top_height])
+        solve = jax.jit(full_float32(lambda p, r, q: kinematics.inverse_kinematics(
+            p, r, q, iterations=80, bounds=jnp.asarray(self.joint_range))))
+        q, res_pos, res_rot = solve(target, rot, jnp.asarray(self._start_qpos))
+        if not (float(res_pos) < 1e-5 and float(res_rot) < 1e-4):
+            raise ValueError(f"no aligned pose above the nominal hole (residual {float(res_pos):.2e} m, "
+                             f"{float(res_rot):.2e} rad): the hole is out of the arm's reach")
+        return np.asarray(q, np.float32)
 
     # ------------------------------------------------------------------ layout
     def _build_observation_layout(self) -> None:
@@ -175,17 +192,35 @@ class AssemblyEnv:
         return self.reset_with_hole(*self.reset_inputs(key))
 
     @full_float32
-    def reset_with_hole(self, key: jax.Array, hole_pos: jax.Array, hole_quat: jax.Array) -> State:
-        """Reset with a given hole pose, so one compiled env can run any experiment's poses."""
+    def reset_with_hole(self, key: jax.Array, hole_pos: jax.Array, hole_quat: jax.Array,
+                        difficulty: jax.Array | None = None, paper_prob: jax.Array | None = None
+                        ) -> State:
+        """Reset with a given hole pose, so one compiled env can run any experiment's poses.
+
+        ``difficulty`` and ``paper_prob`` set the start-state curriculum (``start_curriculum``;
+        defaults 0 and ``curriculum_paper_prob``); they stay in ``State.info`` across auto-resets,
+        where the trainer changes them."""
+        c = self.config
         key, k_start = jax.random.split(key)
         hole_pos = jnp.asarray(hole_pos, jnp.float32)
         hole_quat = jnp.asarray(hole_quat, jnp.float32)
-        qpos = jnp.asarray(self._start_qpos)
-        if self.config.start_noise > 0:
-            noise = jax.random.uniform(k_start, (6,), minval=-1.0, maxval=1.0) * self.config.start_noise
-            qpos = jnp.clip(qpos + noise, self.joint_range[:, 0], self.joint_range[:, 1])
-        data = self._reset_data(qpos, hole_pos, hole_quat)
         hole_rot = kinematics.quaternion_to_rotation(hole_quat)
+        qpos = jnp.asarray(self._start_qpos)
+        if c.start_noise > 0:
+            noise = jax.random.uniform(k_start, (6,), minval=-1.0, maxval=1.0) * c.start_noise
+            qpos = jnp.clip(qpos + noise, self.joint_range[:, 0], self.joint_range[:, 1])
+        curriculum = {}
+        if c.start_curriculum:
+            difficulty = jnp.zeros((), jnp.float32) if difficulty is None else difficulty
+            paper_prob = (jnp.asarray(c.curriculum_paper_prob, jnp.float32) if paper_prob is None
+                          else paper_prob)
+            # fold_in, not another split: without the curriculum the key stream stays as it was.
+            qpos, paper = self._curriculum_start(jax.random.fold_in(k_start, 1), qpos, hole_pos,
+                                                 hole_rot, difficulty, paper_prob)
+            curriculum = {"difficulty": jnp.asarray(difficulty, jnp.float32),
+                          "paper_prob": jnp.asarray(paper_prob, jnp.float32),
+                          "paper_start": paper.astype(jnp.float32)}
+        data = self._reset_data(qpos, hole_pos, hole_quat)
         tip_pos, tip_rot = kinematics.tip_pose(qpos)
         geo = rewards.geometry(tip_pos, tip_rot, hole_pos, hole_rot, self.config)
         obs = self._observe(qpos, hole_pos, hole_rot, tip_pos, tip_rot, geo)
@@ -203,9 +238,36 @@ class AssemblyEnv:
             "terminated": zero,
             "truncated": zero,
             "local_rewards": jnp.zeros(2, jnp.float32),
+            **curriculum,
         }
         return State(data=data, obs=obs, reward=zero, done=zero, metrics=self._zero_metrics(),
                      info=info)
+
+    def _curriculum_start(self, key: jax.Array, q_paper: jax.Array, hole_pos: jax.Array,
+                          hole_rot: jax.Array, difficulty: jax.Array, paper_prob: jax.Array
+                          ) -> tuple[jax.Array, jax.Array]:
+        """(start joint angles, whether they are the paper's start pose) for one episode."""
+        c = self.config
+        k_u, k_paper, k_dir, k_lat, k_noise = jax.random.split(key, 5)
+        u = jax.random.uniform(k_u) * jnp.clip(difficulty, 0.0, 1.0)
+        share = c.curriculum_axis_share
+        bottom = -(c.success_depth - c.curriculum_bore_margin)
+        height = bottom + jnp.clip(u / share, 0.0, 1.0) * (c.curriculum_top_height - bottom)
+        direction = jax.random.uniform(k_dir, (), maxval=2 * math.pi)
+        lateral = jax.random.uniform(k_lat) * c.curriculum_lateral_slope * jnp.maximum(height, 0.0)
+        offset = jnp.stack([lateral * jnp.cos(direction), lateral * jnp.sin(direction), height])
+        q_axis, res_pos, res_rot = kinematics.inverse_kinematics(
+            hole_pos + hole_rot @ offset, hole_rot, jnp.asarray(self._ik_seed), iterations=12,
+            bounds=jnp.asarray(self.joint_range))
+        blend = jnp.clip((u - share) / (1.0 - share), 0.0, 1.0)
+        noise = jax.random.uniform(k_noise, (6,), minval=-1.0, maxval=1.0) * c.curriculum_joint_noise
+        qpos = jnp.clip(q_axis + blend * (q_paper - q_axis + noise),
+                        self.joint_range[:, 0], self.joint_range[:, 1])
+        # A pose the few Newton steps did not reach (out of reach, or a far hole) falls back to the
+        # paper's start rather than starting off the axis it claims.
+        converged = (res_pos < 1e-4) & (res_rot < 1e-3)
+        paper = (jax.random.uniform(k_paper) < paper_prob) | ~converged
+        return jnp.where(paper, q_paper, qpos), paper
 
     def _reset_data(self, qpos: jax.Array, hole_pos: jax.Array, hole_quat: jax.Array):
         data = self._init_data
@@ -216,7 +278,7 @@ class AssemblyEnv:
         )
         if self.config.backend == "mjx":
             data = data.replace(ctrl=data.ctrl.at[self._actuator_ids].set(qpos))
-            if self.config.start_noise > 0:
+            if self.config.start_noise > 0 or self.config.start_curriculum:
                 # Only a randomized start pose changes the resting F/T reading.
                 data = mjx.forward(self.mjx_model, data)
         return data
@@ -242,6 +304,8 @@ class AssemblyEnv:
         names += ["episode_return", "episode_length", "success", "collision", "out_of_workspace",
                   "nan", "nan_action", "lateral_error", "orientation_error", "depth",
                   "force_rate", "torque_rate"]
+        if self.config.start_curriculum:
+            names.append("paper_start")
         return {n: jnp.zeros((), jnp.float32) for n in names}
 
     # ------------------------------------------------------------------ step
@@ -268,7 +332,7 @@ class AssemblyEnv:
         ``fine_lateral_step``."""
         c = self.config
         coarse = jnp.asarray(self._twist_per_action)
-        if c.fine_lateral_step <= 0:
+        if c.fine_lateral_step <= 0 and c.fine_rotation_step <= 0:
             return coarse
         tip_pos, _ = kinematics.tip_pose(target)
         rel = hole_rot.T @ (tip_pos - hole_pos)
@@ -276,8 +340,12 @@ class AssemblyEnv:
         outside = jnp.maximum(jnp.linalg.norm(rel[:2]) / c.fine_lateral_radius,
                               rel[2] / c.fine_lateral_height)
         blend = jnp.clip(outside - 1.0, 0.0, 1.0)
-        lateral = c.fine_lateral_step + (c.max_translation_step - c.fine_lateral_step) * blend
-        return jnp.concatenate([jnp.stack([lateral, lateral]), coarse[2:]])
+        def scale(fine, full):
+            return fine + (full - fine) * blend if fine > 0 else jnp.asarray(full, jnp.float32)
+
+        lateral = scale(c.fine_lateral_step, c.max_translation_step)
+        rotation = scale(c.fine_rotation_step, c.max_rotation_step)
+        return jnp.concatenate([jnp.stack([lateral, lateral]), coarse[2:3], jnp.stack([rotation] * 3)])
 
     @full_float32
     def joint_step_of(self, action: jax.Array, target: jax.Array, hole_pos: jax.Array,
@@ -372,6 +440,8 @@ class AssemblyEnv:
             "force_rate": f32(jnp.max(rate[:3])),
             "torque_rate": f32(jnp.max(rate[3:])),
         })
+        if c.start_curriculum:
+            metrics["paper_start"] = state.info["paper_start"]
         metrics = {k: jnp.where(jnp.isfinite(v), v, 0.0).astype(jnp.float32) for k, v in metrics.items()}
 
         info = dict(state.info)
@@ -392,7 +462,11 @@ class AssemblyEnv:
 
     def _auto_reset(self, state: State, done: jax.Array) -> State:
         rng, key = jax.random.split(state.info["rng"])
-        fresh = self.reset(key)
+        if self.config.start_curriculum:
+            fresh = self.reset_with_hole(*self.reset_inputs(key), difficulty=state.info["difficulty"],
+                                         paper_prob=state.info["paper_prob"])
+        else:
+            fresh = self.reset(key)
         pick = lambda new, old: jnp.where(done, new, old)
         data = jax.tree.map(pick, fresh.data, state.data)
         keep = ("next_obs", "terminated", "truncated", "local_rewards")
@@ -414,10 +488,13 @@ def _cached_env(config: EnvConfig) -> AssemblyEnv:
     return AssemblyEnv(config)
 
 
-def make_env(task: str = "square", config: EnvConfig | None = None, **overrides) -> AssemblyEnv:
-    """Build the assembly env; ``overrides`` are :class:`EnvConfig` fields (validated)."""
+def make_env(task: str | None = None, config: EnvConfig | None = None, **overrides) -> AssemblyEnv:
+    """Build the env ``config`` names (default ``EnvConfig()``), with ``task`` and ``overrides``
+    (:class:`EnvConfig` fields, validated) replacing its fields when given."""
     base = config or EnvConfig()
     unknown = set(overrides) - {f.name for f in base.__dataclass_fields__.values()}
     if unknown:
         raise TypeError(f"unknown EnvConfig field(s): {', '.join(sorted(unknown))}")
-    return _cached_env(base.replace(task=task, **overrides))
+    if task is not None:
+        overrides["task"] = task
+    return _cached_env(base.replace(**overrides) if overrides else base)

@@ -97,6 +97,8 @@ def eval_env_config(base: EnvConfig, experiment: int, task: str | None = None,
     the run trained; only the hole pose follows the experiment of Sec 5.3.
     """
     config = base.replace(task=task) if task is not None else base
+    # The start-state curriculum is a training device: every evaluation starts where the paper's do.
+    config = config.replace(start_curriculum=False)
     if paper_conditions:
         defaults = EnvConfig()
         config = config.replace(start_qpos=defaults.start_qpos, start_noise=0.0,

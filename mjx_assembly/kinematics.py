@@ -163,3 +163,35 @@ def tip_jacobian(qpos: jax.Array) -> jax.Array:
         axes.append(transform[:3, 2])
     angular = jnp.stack(axes, axis=1)
     return jnp.concatenate([linear, angular], axis=0)
+
+
+def inverse_kinematics(target_pos: jax.Array, target_rot: jax.Array, q_seed: jax.Array,
+                       iterations: int = 16, max_step: float = 0.5, damping: float = 1e-4,
+                       bounds: jax.Array | None = None) -> tuple[jax.Array, jax.Array, jax.Array]:
+    """Joint angles that put frame M at (``target_pos``, ``target_rot``): Newton steps on the tip
+    Jacobian from ``q_seed``, a fixed number of them so that it traces into one jit-able loop.
+
+    Damped least squares (``damping`` in m², rad²): the paper's start pose θ = 0 is a wrist
+    singularity (the Jacobian's smallest singular value is 0 there), where a plain Newton step is
+    undefined. Each step is shrunk to at most ``max_step`` rad per joint (a full step from far away
+    can flip the wrist), and clipped to ``bounds`` ([6, 2] joint range) if given. Returns (q, position
+    residual in m, rotation residual in rad): callers decide what converged means.
+    """
+    target_pos = jnp.asarray(target_pos, jnp.float32)
+    target_rot = jnp.asarray(target_rot, jnp.float32)
+
+    def error(q):
+        pos, rot = tip_pose(q)
+        return jnp.concatenate([target_pos - pos, rotation_error_vector(rot, target_rot)])
+
+    def newton(q, _):
+        jac = tip_jacobian(q)
+        dq = jnp.linalg.solve(jac.T @ jac + damping * jnp.eye(6, dtype=q.dtype), jac.T @ error(q))
+        q = q + dq * jnp.minimum(1.0, max_step / (jnp.max(jnp.abs(dq)) + 1e-12))
+        if bounds is not None:
+            q = jnp.clip(q, bounds[:, 0], bounds[:, 1])
+        return q, None
+
+    q, _ = jax.lax.scan(newton, jnp.asarray(q_seed, jnp.float32), None, length=iterations)
+    err = error(q)
+    return q, jnp.linalg.norm(err[:3]), jnp.linalg.norm(err[3:])

@@ -118,8 +118,17 @@ def in_virtual_space(geo: Geometry, config: EnvConfig) -> jax.Array:
 
 
 def potential(geo: Geometry, config: EnvConfig) -> jax.Array:
-    """Φ(s) = −|P_M − P_G| / VS for potential-based shaping."""
-    return -geo.distance / config.virtual_space_radius
+    """Φ(s) = −|P_M − P_target| / VS − w_β Δβ for potential-based shaping, P_target the entrance
+    P_G or, with ``shaping_target_depth``, the point that far down the hole axis, and w_β =
+    ``shaping_orientation`` per rad of orientation error."""
+    if config.shaping_target_depth == 0.0:
+        phi = -geo.distance / config.virtual_space_radius
+    else:
+        goal = jnp.array([0.0, 0.0, -config.shaping_target_depth], geo.tip_in_hole.dtype)
+        phi = -jnp.linalg.norm(geo.tip_in_hole - goal) / config.virtual_space_radius
+    if config.shaping_orientation > 0:
+        phi = phi - config.shaping_orientation * geo.orientation_error
+    return phi
 
 
 def reward_terms(

@@ -40,7 +40,28 @@ PRESETS_DOC = {
                   "observed, shaping, success value bonus, TD3 tricks; CPU-sized.",
     "gpu_guided": "the guided levers of cpu_guided on the mjx env at GPU scale: 4096 envs, batch "
                   "4096, 16 updates per vector step.",
+    "cpu_rl": "reward only, no scripted expert anywhere: kinematic toy, a start-state curriculum "
+              "from inside the bore out to the paper's start pose (inverse kinematics, difficulty "
+              "raised with the success rate), Cartesian actions, hole-frame pose observed, shaping "
+              "towards the assembled pose, success value bonus, TD3 tricks; CPU-sized.",
+    "gpu_rl": "the levers of cpu_rl on the mjx env at GPU scale: 4096 envs, batch 4096, 16 updates "
+              "per vector step.",
 }
+
+# The levers of the reward-only presets. No expert: expert_fraction and bc_weight stay 0, so no
+# expert action is computed, stored or learnt from, and starts come from geometry and inverse
+# kinematics (the env's start_curriculum).
+_RL = dict(
+    twin_critics=True, target_noise=0.2, policy_delay=2, exploration_noise=0.1,
+    exploration_noise_min=0.01, greedy_fraction=0.0625, n_step=3, max_episode_steps=150,
+    reward_scale=0.01, action_penalty=0.1,
+    env_overrides=(("shaping_potential", 1.0), ("shaping_target_depth", 0.095),
+                   ("obs_joint_angles", True), ("obs_relative_pose", True),
+                   ("success_value_bonus", True), ("insertion_reward", "increasing"),
+                   ("action_space", "cartesian"), ("fine_lateral_step", 0.0002),
+                   ("fine_rotation_step", 0.0017453), ("obs_fine_position", 0.001),
+                   ("obs_fine_angle", 0.0087266), ("start_curriculum", True)),
+)
 
 # The levers the guided presets share (benchmarks/LEVERS_CPU.md measures each of them).
 # Cartesian actions are what made the learned actor precise enough to insert (0/32 deterministic
@@ -117,6 +138,15 @@ class TrainConfig:
     updates_per_step: int = 4
     """Gradient updates per vector step (all envs stepping once). Not in the paper (one env, one
     update per step); with 64 envs, 4 updates of 64 give one sampled transition per new one."""
+
+    reward_scale: float = 1.0
+    """Multiplies the global and local rewards before the critics see them (1: paper). The task's
+    returns span -100 (collision) to several hundred (success with its value bonus); the critics fit
+    targets of order one faster and their gradients do not swamp the actors'."""
+
+    action_penalty: float = 0.0
+    """Weight of mean ||π(o)||² in the actor loss (0: paper). Keeps the tanh actor out of
+    saturation where the critic's extrapolation points past ±1."""
 
     max_grad_norm: float = 0.0
     """Clip gradients to this global norm; 0 disables (paper)."""
@@ -208,6 +238,21 @@ class TrainConfig:
     """Divide the critic terms of the actor loss by their own magnitude (TD3+BC, Fujimoto & Gu
     2021), so that ``bc_weight`` is a ratio that does not depend on the scale of the returns."""
 
+    # --- start-state curriculum (with the env's ``start_curriculum``; not in the paper) ---
+    curriculum_step: float = 0.05
+    """Change of the curriculum difficulty after a chunk (IndustReal's sampling-based curriculum
+    steps the same way): up when the episodes started by the curriculum succeed at least
+    ``curriculum_promote`` of the time, down below ``curriculum_demote``."""
+
+    curriculum_promote: float = 0.75
+    """Success rate of a chunk's curriculum-started episodes at which the difficulty rises."""
+
+    curriculum_demote: float = 0.5
+    """Success rate below which it falls back."""
+
+    curriculum_min_episodes: int = 8
+    """Curriculum-started episodes a chunk must finish before its rate moves the difficulty."""
+
     # --- chunks and checkpoints ---
     steps_per_chunk: int = 100
     """Vector steps per chunk (one jitted lax.scan; the host logs between chunks)."""
@@ -245,8 +290,10 @@ class TrainConfig:
         for name in ("actor_lr", "critic_lr"):
             if not getattr(self, name) > 0:
                 fail(f"{name} must be > 0, got {getattr(self, name)}")
+        if not (math.isfinite(self.reward_scale) and self.reward_scale > 0):
+            fail(f"reward_scale must be a finite number > 0, got {self.reward_scale}")
         for name in ("max_grad_norm", "exploration_noise", "target_noise", "target_noise_clip",
-                     "local_critic_weight"):
+                     "local_critic_weight", "action_penalty"):
             if getattr(self, name) < 0:
                 fail(f"{name} must be >= 0, got {getattr(self, name)}")
         if not 0.0 <= self.exploration_noise_min <= self.exploration_noise:
@@ -272,6 +319,14 @@ class TrainConfig:
                  f"{self.num_greedy_envs} greedy)")
         if not isinstance(self.bc_anneal_steps, int) or self.bc_anneal_steps < 0:
             fail(f"bc_anneal_steps must be an integer >= 0, got {self.bc_anneal_steps!r}")
+        if not 0.0 <= self.curriculum_step <= 1.0:
+            fail(f"curriculum_step must lie in [0, 1], got {self.curriculum_step}")
+        if not 0.0 <= self.curriculum_demote <= self.curriculum_promote <= 1.0:
+            fail(f"curriculum_demote ({self.curriculum_demote}) and curriculum_promote "
+                 f"({self.curriculum_promote}) must satisfy 0 <= demote <= promote <= 1")
+        if (not isinstance(self.curriculum_min_episodes, int) or isinstance(self.curriculum_min_episodes, bool)
+                or self.curriculum_min_episodes < 1):
+            fail(f"curriculum_min_episodes must be an integer >= 1, got {self.curriculum_min_episodes!r}")
         if self.replay_slots < self.n_step + 1:
             fail("replay_capacity must hold more than n_step vector steps")
         self.env_config()  # validates the env fields (raises ConfigError naming the field)
@@ -359,6 +414,18 @@ def preset(name: str, **overrides) -> TrainConfig:
         base = TrainConfig(backend="kinematic", num_envs=16, hidden_width=128, total_episodes=1000,
                            batch_size=256, updates_per_step=4, actor_lr=1e-3, replay_capacity=100_000,
                            warmup_steps=1000, steps_per_chunk=50, checkpoint_every=10, **_GUIDED)
+    elif name == "cpu_rl":
+        base = TrainConfig(backend="kinematic", num_envs=32, hidden_width=128, total_episodes=20_000,
+                           batch_size=256, updates_per_step=4, actor_lr=1e-3, replay_capacity=100_000,
+                           warmup_steps=1000, steps_per_chunk=50, checkpoint_every=10, **_RL)
+    elif name == "gpu_rl":
+        # The hole pose drawn per episode as the randomized guided runs were trained (position
+        # ±0.1 m, tilt uniform in [-7.5°, 47.5°]): one policy for all four experiments of Sec 5.3.
+        rl = dict(_RL, env_overrides=_RL["env_overrides"] + (("hole_tilt", 0.34906585),
+                                                             ("hole_tilt_range", 0.47996554)))
+        base = TrainConfig(num_envs=4096, batch_size=4096, updates_per_step=16, actor_lr=1e-3,
+                           replay_capacity=4_000_000, warmup_steps=100_000, steps_per_chunk=50,
+                           total_episodes=20_000_000, experiment=4, **rl)
     elif name == "gpu_guided":
         base = TrainConfig(num_envs=4096, batch_size=4096, updates_per_step=16, actor_lr=1e-3,
                            replay_capacity=4_000_000, warmup_steps=100_000, steps_per_chunk=50,
@@ -425,6 +492,9 @@ def make_updates(config: TrainConfig, model, sample_fn: Callable = replay.sample
             k, j = inp
             k_sample, k_update = jax.random.split(k)
             batch = sample_fn(rb, k_sample, config.batch_size, config.gamma, config.n_step)
+            if config.reward_scale != 1.0:
+                batch = batch._replace(reward=batch.reward * config.reward_scale,
+                                       local_rewards=batch.local_rewards * config.reward_scale)
             return model.update(nets, batch, k_update, first_update + j)
 
         keys = jax.random.split(key, config.updates_per_step)
@@ -458,6 +528,7 @@ def make_train(config: TrainConfig, env, sample_fn: Callable = replay.sample
     # Env groups with their own chunk metrics (learner_*, greedy_*) beside the all-env ones.
     env_groups = {"learner": learner_env, **({"greedy": greedy_env} if config.num_greedy_envs else {})}
     noise_scale = jnp.asarray(exploration_scales(config), jnp.float32)[:, None]
+    curriculum = bool(env.config.start_curriculum)
     if config.uses_expert:
         from mjx_assembly.expert import make_expert  # needs the real env (servo targets, hole pose)
 
@@ -477,7 +548,15 @@ def make_train(config: TrainConfig, env, sample_fn: Callable = replay.sample
     def init_one(key: jax.Array) -> LearnerState:
         k_net, k_env, k_run = jax.random.split(key, 3)
         nets = model.init(k_net)
-        env_state = jax.vmap(env.reset)(jax.random.split(k_env, num_envs))
+        if curriculum:
+            # The noise-free envs always start at the paper's pose: their success is what eval.py
+            # measures, whatever the curriculum's difficulty.
+            paper_prob = jnp.where(greedy_env > 0, 1.0, env.config.curriculum_paper_prob)
+            env_state = jax.vmap(lambda k, p: env.reset_with_hole(
+                *env.reset_inputs(k), difficulty=jnp.float32(0.0), paper_prob=p))(
+                    jax.random.split(k_env, num_envs), paper_prob)
+        else:
+            env_state = jax.vmap(env.reset)(jax.random.split(k_env, num_envs))
         # Shapes of one transition, without running a step.
         zeros = jnp.zeros((num_envs, action_size))
         example = jax.eval_shape(
@@ -515,6 +594,8 @@ def make_train(config: TrainConfig, env, sample_fn: Callable = replay.sample
     loss_keys = ("loss/critic_global", "loss/critic_local", "loss/actor", "q/mean")
     if config.bc_weight > 0:
         loss_keys += ("loss/bc", "bc/weight", "bc/q_filter_kept")
+    if config.action_penalty > 0:
+        loss_keys += ("loss/action_penalty",)
 
     def step(ls: LearnerState, _):
         key, k_act, k_upd = jax.random.split(ls.key, 3)
@@ -545,6 +626,11 @@ def make_train(config: TrainConfig, env, sample_fn: Callable = replay.sample
             **{f"{k}_sum": jnp.sum(done * m[k]) for k in _outcome_keys(m)},
             **{k: v for prefix, mask in env_groups.items()
                for k, v in _group_sums(prefix, mask * done, m).items()},
+            **({"curriculum_finished": jnp.sum(done * (1 - m["paper_start"])),
+                "curriculum_success_sum": jnp.sum(done * (1 - m["paper_start"]) * m["success"]),
+                "paper_finished": jnp.sum(done * m["paper_start"] * learner_env),
+                "paper_success_sum": jnp.sum(done * m["paper_start"] * learner_env * m["success"])}
+               if curriculum else {}),
             **{k: jnp.mean(v) for k, v in m.items() if k.startswith("reward/")},
             **{k: v * learning for k, v in losses.items()},
         }
@@ -589,6 +675,25 @@ def make_train(config: TrainConfig, env, sample_fn: Callable = replay.sample
                 out[k] = v / config.steps_per_chunk
         for k in loss_keys:
             out[k] = jnp.where(total["learning"] > 0, total[k] / learning_steps, jnp.nan)
+        if curriculum:
+            ls, out = _curriculum_update(ls, total, out)
+        return ls, out
+
+    def _curriculum_update(ls: LearnerState, total: dict, out: dict):
+        """Move the start-state difficulty by this chunk's curriculum success (on the device)."""
+        finished = total["curriculum_finished"]
+        rate = total["curriculum_success_sum"] / jnp.maximum(finished, 1)
+        step = config.curriculum_step * (finished >= config.curriculum_min_episodes)
+        difficulty = ls.env_state.info["difficulty"]
+        difficulty = jnp.clip(difficulty + step * ((rate >= config.curriculum_promote).astype(jnp.float32)
+                                                   - (rate < config.curriculum_demote)), 0.0, 1.0)
+        info = {**ls.env_state.info, "difficulty": difficulty}
+        ls = ls._replace(env_state=ls.env_state.replace(info=info))
+        out = {**out, "curriculum_difficulty": jnp.mean(difficulty),
+               "curriculum_episodes_this_chunk": finished,
+               "curriculum_success_rate": jnp.where(finished > 0, rate, jnp.nan),
+               "paper_start_episodes_this_chunk": total["paper_finished"],
+               "paper_start_success_rate": _per(total["paper_finished"])(total["paper_success_sum"])}
         return ls, out
 
     if config.num_seeds == 1:

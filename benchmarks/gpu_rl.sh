@@ -1,0 +1,41 @@
+#!/usr/bin/env bash
+# Reward-only (issue 14) device stages. Usage on the device, after installing the carried wheels:
+#   bash benchmarks/gpu_rl.sh sweep   VARIANT...   # variants of gpu_rl on the toy, side by side
+#   bash benchmarks/gpu_rl.sh learn              # train.py --preset gpu_rl, export, eval on MJX
+# SECONDS_EACH, CHUNKS, BACKEND, TASK, SEEDS, LEARN_SECONDS, TRIALS, EXTRA come from the environment.
+set -u
+OUT=${OUT:-/tmp/out}; mkdir -p "$OUT"
+export PYTHONUNBUFFERED=1 JAX_COMPILATION_CACHE_DIR=$PWD/.jaxcache JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS=1
+stage=$1; shift
+case "$stage" in
+  sweep)
+    # One process per variant on the one GPU: the toy's small kernels leave it mostly idle, so
+    # side by side costs each variant little. Each process takes a slice of the GPU memory.
+    n=$#; frac=$(python -c "print(round(0.9 / $n, 3))")
+    i=0
+    for v in "$@"; do
+      XLA_PYTHON_CLIENT_MEM_FRACTION=$frac timeout $(( ${SECONDS_EACH:-120} + 240 )) \
+        python benchmarks/rl_sweep.py --preset gpu_rl --chunks ${CHUNKS:-100000} \
+        --seconds ${SECONDS_EACH:-120} --out "$OUT/sweep" \
+        --variant "$v,backend=\"${BACKEND:-kinematic}\"" > "$OUT/sweep_$i.log" 2>&1 &
+      i=$((i + 1))
+    done
+    wait
+    grep -h "rl_sweep:" "$OUT"/sweep_*.log; grep -h -i "error\|Traceback" "$OUT"/sweep_*.log | head
+    ;;
+  learn)
+    task=${TASK:-square}; run=runs/rl_${task}_${BACKEND:-kinematic}
+    timeout $(( ${LEARN_SECONDS:-240} + 200 )) python train.py --preset gpu_rl --backend ${BACKEND:-kinematic} \
+      --task "$task" --num-seeds ${SEEDS:-3} --out "$run" --no-progress --max-seconds ${LEARN_SECONDS:-240} \
+      ${EXTRA:-} > "$OUT/learn_$task.log" 2>&1
+    echo "learn rc=$?"; grep -v "^Failed to import" "$OUT/learn_$task.log" | tail -n 4
+    python -m mjx_assembly.checkpointing export "$run" "$OUT/rl_${task}_policy"
+    for s in $(seq 0 $(( ${SEEDS:-3} - 1 ))); do
+      timeout 300 python eval.py --checkpoint "$OUT/rl_${task}_policy" --seed-index $s --backend mjx \
+        --experiment all --trials ${TRIALS:-256} --out "$OUT/rl_${task}_policy/eval_mjx_s$s" \
+        > "$OUT/eval_${task}_s$s.log" 2>&1
+      echo "eval seed $s rc=$?"; grep -v "^Failed to import" "$OUT/eval_${task}_s$s.log" | tail -n 12
+    done
+    (cd "$OUT" && tar czf "rl_${task}.tgz" "rl_${task}_policy" && rm -rf "rl_${task}_policy")
+    ;;
+esac

@@ -1,0 +1,170 @@
+"""The reward-only machinery: inverse kinematics, the start-state curriculum, the presets without
+an expert, and evaluation from the paper's start pose whatever the training starts were."""
+
+from __future__ import annotations
+
+import math
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from mjx_assembly import kinematics, make_env
+from mjx_assembly.config import ConfigError, EnvConfig
+from mjx_assembly.evaluation import eval_env_config
+from mjx_assembly.training import make_train, preset
+
+from test_kinematics import _mdh_chain
+
+# The toy with the curriculum and a drawn hole pose (the gpu_rl ranges), few envs.
+CURRICULUM_ENV = dict(backend="kinematic", action_space="cartesian", obs_relative_pose=True,
+                      start_curriculum=True, hole_pos_range=(0.1, 0.1), hole_tilt=0.34906585,
+                      hole_tilt_range=0.47996554)
+
+
+@pytest.fixture(scope="module")
+def env():
+    return make_env("square", **CURRICULUM_ENV)
+
+
+@pytest.fixture(scope="module")
+def reset_at(env):
+    """reset(key, difficulty, paper_prob) over a batch of keys, compiled once."""
+    def one(key, difficulty, paper_prob):
+        return env.reset_with_hole(*env.reset_inputs(key), difficulty=difficulty, paper_prob=paper_prob)
+    return jax.jit(jax.vmap(one, in_axes=(0, None, None)))
+
+
+def test_inverse_kinematics_reaches_the_pose_by_the_mdh_product():
+    rng = np.random.default_rng(0)
+    solve = jax.jit(lambda p, r, q: kinematics.inverse_kinematics(p, r, q, iterations=60))
+    for _ in range(4):
+        q_true = rng.uniform(-0.6, 0.6, 6) + np.array([0, 0.3, -0.3, 0, 1.5, 1.5])
+        pos, rot = kinematics.tip_pose(jnp.asarray(q_true, jnp.float32))  # the target pose
+        q, res_pos, res_rot = solve(pos, rot, jnp.asarray(q_true + rng.uniform(-0.3, 0.3, 6), jnp.float32))
+        assert float(res_pos) < 1e-5 and float(res_rot) < 1e-4
+        # The solution checked by the independent float64 MDH chain, not by the FK it inverted.
+        got = _mdh_chain(np.asarray(q, np.float64))[-1]
+        ref = _mdh_chain(q_true)[-1]
+        np.testing.assert_allclose(got[:3, :3], ref[:3, :3], atol=1e-4)
+        np.testing.assert_allclose(got[:3, 3], ref[:3, 3], atol=1e-5)
+
+
+def test_ik_is_damped_at_the_singular_paper_start():
+    # θ = 0 is a wrist singularity; the solver must still move off it to an aligned pose.
+    hole = jnp.array([0.0, 1.2, 0.88])
+    q, res_pos, res_rot = kinematics.inverse_kinematics(hole, jnp.eye(3), jnp.zeros(6), iterations=60)
+    assert np.all(np.isfinite(np.asarray(q)))
+    assert float(res_pos) < 1e-5 and float(res_rot) < 1e-4
+
+
+def _tip_in_hole(env, state):
+    return np.asarray(state.obs[:, env.obs_layout["tip_in_hole"]])
+
+
+def test_easiest_level_starts_aligned_in_the_bore(env, reset_at):
+    c = env.config
+    s = reset_at(jax.random.split(jax.random.PRNGKey(0), 64), jnp.float32(0.0), jnp.float32(0.0))
+    assert not np.asarray(s.info["paper_start"]).any()
+    tip = _tip_in_hole(env, s)
+    np.testing.assert_allclose(tip[:, 2], -(c.success_depth - c.curriculum_bore_margin), atol=1e-4)
+    np.testing.assert_allclose(tip[:, :2], 0.0, atol=1e-4)
+    # Aligned with the drawn hole (every hole pose differs), and clear of the walls: a zero action
+    # neither collides nor succeeds.
+    step = jax.jit(jax.vmap(env.step))(s, jnp.zeros((64, 6)))
+    assert float(jnp.max(step.metrics["orientation_error"])) < math.radians(0.1)  # float32 arccos near 1
+    assert not np.asarray(step.metrics["collision"]).any()
+    assert not np.asarray(step.metrics["success"]).any()
+
+
+def test_difficulty_widens_the_starts_up_to_the_paper_pose(env, reset_at):
+    keys = jax.random.split(jax.random.PRNGKey(1), 256)
+    heights = {}
+    for d in (0.25, 0.5, 1.0):
+        s = reset_at(keys, jnp.float32(d), jnp.float32(0.0))
+        heights[d] = _tip_in_hole(env, s)[:, 2]
+    c = env.config
+    bottom = -(c.success_depth - c.curriculum_bore_margin)
+    # u ~ U(0, d): d = 0.5 reaches curriculum_top_height on the axis, d = 1 blends up to the start.
+    assert heights[0.25].max() <= bottom + 0.5 * (c.curriculum_top_height - bottom) + 1e-4
+    assert heights[0.5].max() <= c.curriculum_top_height + 1e-4
+    paper = reset_at(keys[:4], jnp.float32(0.0), jnp.float32(1.0))
+    paper_height = _tip_in_hole(env, paper)[:, 2]
+    assert heights[1.0].max() > 0.5 * paper_height.min()
+    np.testing.assert_allclose(np.asarray(paper.info["paper_start"]), 1.0)
+    np.testing.assert_allclose(np.asarray(paper.data.qpos), 0.0, atol=1e-6)
+
+
+def test_auto_reset_keeps_the_difficulty(env, reset_at):
+    s = reset_at(jax.random.split(jax.random.PRNGKey(2), 8), jnp.float32(0.0), jnp.float32(0.0))
+    # The trainer writes the difficulty into the state between chunks.
+    s = s.replace(info={**s.info, "difficulty": jnp.full(8, 0.3, jnp.float32)})
+    push = jnp.zeros((8, 6)).at[:, 2].set(-1.0)   # one full step down from the deepest start
+    s = jax.jit(jax.vmap(env.step))(s, push)
+    assert np.asarray(s.metrics["success"]).all()
+    np.testing.assert_allclose(np.asarray(s.info["difficulty"]), 0.3)
+
+
+def test_evaluation_starts_at_the_paper_pose():
+    cfg = preset("gpu_rl").env_config()
+    assert cfg.start_curriculum
+    for experiment in (1, 2, 3, 4):
+        assert not eval_env_config(cfg, experiment).start_curriculum
+
+
+@pytest.mark.parametrize("name", ["cpu_rl", "gpu_rl"])
+def test_reward_only_presets_have_no_expert(name):
+    config = preset(name)
+    assert config.expert_fraction == 0 and config.bc_weight == 0 and not config.uses_expert
+    d = config.to_dict()
+    assert d["expert_fraction"] == 0 and d["bc_weight"] == 0
+    assert d["env_overrides"]["start_curriculum"] is True
+
+
+def test_curriculum_config_errors():
+    with pytest.raises(ConfigError, match="curriculum_axis_share"):
+        EnvConfig(curriculum_axis_share=1.0)
+    with pytest.raises(ConfigError, match="curriculum_paper_prob"):
+        EnvConfig(curriculum_paper_prob=1.5)
+    with pytest.raises(ConfigError, match="curriculum_demote"):
+        preset("cpu_rl", curriculum_demote=0.9, curriculum_promote=0.5)
+
+
+def test_trainer_moves_the_difficulty_and_stores_no_expert_label():
+    """One tiny chunk: the replay has no expert field, greedy envs start at the paper pose, and the
+    difficulty follows the chunk's curriculum success rate by the promote / demote rule."""
+    config = preset("cpu_rl", num_envs=8, hidden_width=16, batch_size=16, updates_per_step=1,
+                    steps_per_chunk=4, warmup_steps=8, replay_capacity=200, greedy_fraction=0.25,
+                    curriculum_min_episodes=1, curriculum_promote=0.0, curriculum_demote=0.0)
+    env = make_env(config=config.env_config())
+    init, run_chunk = make_train(config, env)
+    state = jax.jit(init)(jax.random.PRNGKey(0))
+    assert state.replay.data.expert_action is None
+    np.testing.assert_allclose(np.asarray(state.env_state.info["paper_prob"])[-2:], 1.0)
+    state, metrics = jax.jit(run_chunk)(state)
+    # promote at 0: any chunk with a finished curriculum episode raises the difficulty one step.
+    finished = float(metrics["curriculum_episodes_this_chunk"])
+    expected = config.curriculum_step if finished >= 1 else 0.0
+    np.testing.assert_allclose(float(metrics["curriculum_difficulty"]), expected, atol=1e-6)
+    np.testing.assert_allclose(np.asarray(state.env_state.info["difficulty"]), expected, atol=1e-6)
+
+
+def test_make_env_builds_the_env_its_config_names():
+    env = make_env(config=EnvConfig(task="round", backend="kinematic"))
+    assert env.config.task == "round"
+    assert env.config.hole_width == pytest.approx(0.0408)
+    assert make_env("square", config=EnvConfig(task="round", backend="kinematic")).config.task == "square"
+
+
+def test_fine_rotation_step_near_the_hole_only(env, reset_at):
+    fine = make_env("square", backend="kinematic", action_space="cartesian",
+                    fine_lateral_step=0.0002, fine_rotation_step=math.radians(0.1))
+    s = reset_at(jax.random.split(jax.random.PRNGKey(3), 2), jnp.float32(0.0), jnp.float32(0.0))
+    hole_pos, hole_rot = s.info["hole_pos"][0], s.info["hole_rot"][0]
+    in_bore = fine.twist_per_action(s.info["target"][0], hole_pos, hole_rot)
+    far = fine.twist_per_action(jnp.zeros(6), hole_pos, hole_rot)      # the paper's start pose
+    np.testing.assert_allclose(in_bore, [0.0002, 0.0002, 0.01] + [math.radians(0.1)] * 3, rtol=1e-5)
+    np.testing.assert_allclose(far, [0.01, 0.01, 0.01] + [math.radians(2.0)] * 3, rtol=1e-5)
+    with pytest.raises(ConfigError, match="fine_rotation_step"):
+        EnvConfig(fine_rotation_step=math.radians(5.0))
