@@ -23,7 +23,11 @@ import jax.numpy as jnp
 import mujoco
 import numpy as np
 from flax import struct
-from mujoco import mjx
+
+from mjx_assembly._quiet import quiet_mjx_import
+
+with quiet_mjx_import():
+    from mujoco import mjx
 
 from mjx_assembly import kinematics, rewards, scene
 from mjx_assembly.config import EnvConfig
