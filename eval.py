@@ -23,6 +23,8 @@ import os
 import sys
 import time
 
+from mjx_assembly.names import display_name
+
 EXPERIMENT_CHOICES = ("1", "2", "3", "4", "all")
 
 
@@ -141,7 +143,8 @@ def main(argv: list[str] | None = None) -> int:
                 if rollout_env is None:
                     rollout_env = env
                 t0 = time.time()
-                records, policy = _evaluate(job, rollout_env, env, eval_config, ev, compiled)
+                records, policy = _evaluate(job, rollout_env, env, eval_config, ev, compiled,
+                                            progress=f"eval.py: {job['label']} on {task}, experiment {e}")
                 summary = ev.summarize(records, env_cfg.control_dt)
                 result = {"label": job["label"], "policy": job["kind"], "run": job["run_dir"],
                           "checkpoint_step": job["step"], "task": task, "experiment": e,
@@ -222,7 +225,7 @@ def _plan(args, ev, EnvConfig) -> list[dict]:
             if args.max_steps:
                 base = base.replace(max_episode_steps=args.max_steps)
             tasks = _tasks(args.task, "square")
-        jobs.append({"kind": "expert", "label": ev.PAPER_ALGO_NAMES["expert"], "run": None,
+        jobs.append({"kind": "expert", "label": display_name("expert"), "run": None,
                      "run_dir": None, "step": None, "base": base, "tasks": tasks, "seeds": [0],
                      "train_config": None})
     return jobs
@@ -234,10 +237,11 @@ def _tasks(requested: str | None, own: str) -> list[str]:
     return ["round", "square"] if requested == "both" else [requested]
 
 
-def _evaluate(job: dict, env, hole_env, eval_config, ev, compiled: dict):
+def _evaluate(job: dict, env, hole_env, eval_config, ev, compiled: dict, progress: str | None = None):
     """Records of one job: the expert, or each seed of a run (pooled, seed-tagged), rolled out on
     ``env`` with hole poses from ``hole_env``'s experiment. ``compiled`` caches, per seed, the
-    policy and its compiled rollout on ``env`` for the next experiment."""
+    policy and its compiled rollout on ``env`` for the next experiment. ``progress``: the label of
+    a compile line and progress bar."""
     import numpy as np
 
     def run(seed):
@@ -245,7 +249,9 @@ def _evaluate(job: dict, env, hole_env, eval_config, ev, compiled: dict):
             policy = ev.expert_policy(env) if seed is None else job["run"].policy(seed)
             compiled[seed] = policy, ev.compile_rollout(env, policy, eval_config)
         policy, rollout = compiled[seed]
-        return ev.evaluate_policy(env, policy, eval_config, hole_env=hole_env, compiled=rollout), policy
+        label = progress if seed is None or len(job["seeds"]) == 1 else f"{progress}, seed {seed}"
+        return ev.evaluate_policy(env, policy, eval_config, hole_env=hole_env, compiled=rollout,
+                                  progress=label), policy
 
     if job["kind"] == "expert":
         return run(None)

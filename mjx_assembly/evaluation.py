@@ -30,6 +30,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from mjx_assembly.config import ConfigError, EnvConfig, experiment_config
+from mjx_assembly.names import display_name
 
 Policy = Callable[[Any], jax.Array]
 """``policy(state) -> action[6]`` for one unbatched env state (vmapped by the rollout)."""
@@ -40,8 +41,6 @@ rollout's own limit) without success or failure."""
 
 FAILURE_REASONS = ("collision", "out_of_workspace", "timeout", "nan")
 
-PAPER_ALGO_NAMES = {"dmddpg": "DE-MADDPG", "maddpg": "MADDPG", "ddpg": "DDPG", "expert": "Expert"}
-"""Row labels as the paper's tables print them (the paper calls DMDDPG 'DE-MADDPG' in Table 4/6)."""
 
 TASK_TITLES = {"round": "Circular shaft-hole assembly", "square": "Square shaft-hole assembly"}
 """Column-group titles of Table 4 (circular first, as in the paper)."""
@@ -225,12 +224,15 @@ def make_rollout(env, policy: Policy, max_steps: int, chunk_steps: int, record: 
 
 
 def rollout(env, policy: Policy, keys: jax.Array, max_steps: int, chunk_steps: int = 25,
-            record: bool = False, compiled=None, hole_env=None) -> tuple[dict[str, np.ndarray], dict | None]:
+            record: bool = False, compiled=None, hole_env=None,
+            on_chunk: Callable[[int], None] | None = None) -> tuple[dict[str, np.ndarray], dict | None]:
     """Run every trial's first episode; per-trial records (numpy) and, with ``record``, traces.
 
     Traces are ``[trials, steps, ...]`` arrays plus ``live[trials, steps]`` (the step belongs to
     the trial's first episode). ``compiled`` reuses a ``make_rollout`` pair across calls; hole
     poses come from ``hole_env`` (another experiment's env of the same task), else from ``env``.
+    ``on_chunk(steps)`` is called after each scan of ``chunk_steps`` steps, and once more with the
+    steps skipped when every trial ends early.
     """
     init, run_chunk = compiled or make_rollout(env, policy, max_steps, chunk_steps, record)
     carry = init(*reset_inputs(hole_env or env, keys))
@@ -241,7 +243,10 @@ def rollout(env, policy: Policy, keys: jax.Array, max_steps: int, chunk_steps: i
         steps += chunk_steps
         if record:
             traces.append(jax.device_get(trace))
-        if not bool(jnp.any(carry[1]["active"])):
+        finished = not bool(jnp.any(carry[1]["active"]))
+        if on_chunk is not None:
+            on_chunk(chunk_steps + (-(-max_steps // chunk_steps) * chunk_steps - steps if finished else 0))
+        if finished:
             break
     records = {k: np.asarray(v) for k, v in jax.device_get(carry[1]).items()}
     records.pop("active"), records.pop("t")
@@ -260,26 +265,41 @@ def compile_rollout(env, policy: Policy, config: EvalConfig):
 
 
 def evaluate_policy(env, policy: Policy, config: EvalConfig, hole_env=None,
-                    compiled=None) -> dict[str, np.ndarray]:
+                    compiled=None, progress: str | None = None) -> dict[str, np.ndarray]:
     """Per-trial records of ``config.trials`` trials (batched by ``config.batch_trials``).
 
     ``hole_env``: draw the hole poses from this env's experiment instead of ``env``'s, so the
     rollout compiled for ``env`` (pass it back as ``compiled``, from :func:`compile_rollout`) runs
-    every experiment: four experiments cost one compile instead of four.
+    every experiment: four experiments cost one compile instead of four. ``progress``: a label to
+    show a compile line and a progress bar under (an MJX rollout compiles for about a minute on a
+    CPU, silently otherwise).
     """
     max_steps = config.max_steps or env.config.max_episode_steps
     keys = jax.random.split(jax.random.PRNGKey(config.seed), config.trials)
     batch = min(config.batch_trials or config.trials, config.trials)
     compiled = compiled or compile_rollout(env, policy, config)
+    bar = None
+    if progress is not None:
+        from mjx_assembly.logging_utils import RolloutProgress
+
+        batches = -(-config.trials // batch)
+        # jax.jit compiles on the first call; a function that has run before has a cache entry.
+        fresh = getattr(compiled[1], "_cache_size", lambda: 0)() == 0
+        bar = RolloutProgress(progress, batches * -(-max_steps // config.chunk_steps) * config.chunk_steps,
+                              compiling=fresh)
     parts = []
-    for start in range(0, config.trials, batch):
-        chunk = keys[start:start + batch]
-        pad = batch - chunk.shape[0]
-        if pad:  # one compiled shape: pad the last batch with repeats, dropped below
-            chunk = jnp.concatenate([chunk, jnp.repeat(chunk[-1:], pad, axis=0)])
-        records, _ = rollout(env, policy, chunk, max_steps, config.chunk_steps, compiled=compiled,
-                             hole_env=hole_env)
-        parts.append({k: v[:batch - pad] for k, v in records.items()})
+    try:
+        for start in range(0, config.trials, batch):
+            chunk = keys[start:start + batch]
+            pad = batch - chunk.shape[0]
+            if pad:  # one compiled shape: pad the last batch with repeats, dropped below
+                chunk = jnp.concatenate([chunk, jnp.repeat(chunk[-1:], pad, axis=0)])
+            records, _ = rollout(env, policy, chunk, max_steps, config.chunk_steps, compiled=compiled,
+                                 hole_env=hole_env, on_chunk=bar.update if bar else None)
+            parts.append({k: v[:batch - pad] for k, v in records.items()})
+    finally:
+        if bar is not None:
+            bar.close()
     return {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}
 
 
@@ -567,7 +587,7 @@ def run_label(config_json: dict | None, run_dir: str) -> str:
     """The paper's name for a run's algorithm (config.json), else the directory's name."""
     algo = ((config_json or {}).get("config") or {}).get("algo")
     if algo:
-        return PAPER_ALGO_NAMES.get(algo, str(algo))
+        return display_name(str(algo))
     return os.path.basename(os.path.normpath(run_dir))
 
 

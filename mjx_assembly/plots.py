@@ -23,8 +23,7 @@ from typing import Sequence
 
 import numpy as np
 
-ALGO_NAMES = {"dmddpg": "DMDDPG", "maddpg": "MADDPG", "ddpg": "DDPG"}
-"""Legend names (the figures of the paper say DMDDPG, MADDPG/MDDPG and DDPG)."""
+from mjx_assembly.names import display_name
 
 TASK_TITLES = {"round": "Circular shaft-hole", "square": "Square shaft-hole", None: "Assembly"}
 
@@ -90,7 +89,7 @@ def load_run(path: str, label: str | None = None) -> Run:
         except (OSError, json.JSONDecodeError, AttributeError):
             config = {}
     algo = config.get("algo")
-    name = label or (ALGO_NAMES.get(algo, algo) if algo else os.path.basename(os.path.normpath(path)))
+    name = label or (display_name(algo) if algo else os.path.basename(os.path.normpath(path)))
     seeds = max(len(v) if isinstance(v, list) else 1 for v in rows[0].values())
     keys = list(dict.fromkeys(k for r in rows for k in r))
     metrics = {}

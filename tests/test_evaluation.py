@@ -98,7 +98,7 @@ def _fake_records(n, successes, length=80, outcome="collision"):
 
 def _fake_results():
     results = []
-    for label, rate in (("DDPG", 0.5), ("MADDPG", 0.75), ("DE-MADDPG", 1.0)):
+    for label, rate in (("DDPG", 0.5), ("MADDPG", 0.75), ("DMDDPG", 1.0)):
         for task in ("round", "square"):
             for e in (1, 2, 3, 4):
                 rec = _fake_records(4, int(4 * rate))
@@ -123,16 +123,16 @@ def test_table4_layout_matches_paper():
     assert groups[0] == "Assembly algorithm"
     assert groups[1:] == ["Circular shaft-hole assembly"] * 3 + ["Square shaft-hole assembly"] * 3
     assert cols[1:] == ["Time per assembly(s)", "Standard deviation", "Success rate%"] * 2
-    assert [r[0] for r in rows] == ["DDPG", "MADDPG", "DE-MADDPG"]
+    assert [r[0] for r in rows] == ["DDPG", "MADDPG", "DMDDPG"]
     assert rows[2][3] == "100.0" and rows[0][6] == "50.0"
     text = ev.text_table(header, rows)
-    assert "Circular shaft-hole assembly" in text and "DE-MADDPG" in text
+    assert "Circular shaft-hole assembly" in text and "DMDDPG" in text
 
 
 def test_table6_layout_matches_paper():
     header, rows = ev.table6(_fake_results(), task="square")
     groups, cols = header
-    assert groups == ["Experiment", "DDPG", "DDPG", "MADDPG", "MADDPG", "DE-MADDPG", "DE-MADDPG"]
+    assert groups == ["Experiment", "DDPG", "DDPG", "MADDPG", "MADDPG", "DMDDPG", "DMDDPG"]
     assert cols[1:] == ["Time per assembly(s)", "Success rate%"] * 3
     assert [r[0] for r in rows] == ["Experiment 1", "Experiment 2", "Experiment 3", "Experiment 4"]
     assert rows[3][6] == "100.0"
@@ -182,7 +182,7 @@ def tiny_run(tmp_path_factory):
 def test_load_run_restores_the_actor(tiny_run):
     run_dir, state, env = tiny_run
     run = ev.load_run(run_dir)
-    assert run.label == "DE-MADDPG" and run.step == 1 and run.num_seeds == 1
+    assert run.label == "DMDDPG" and run.step == 1 and run.num_seeds == 1
     for a, b in zip(jax.tree.leaves(run.actor_params), jax.tree.leaves(state.actor.params)):
         np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
     # Deterministic: the policy is the actor's output, no exploration noise.
@@ -201,7 +201,7 @@ def test_exported_policy_is_small_and_loads_the_same_actor(tiny_run, tmp_path):
     out = str(tmp_path / "exported")
     assert export_policy(run_dir, out) == 1
     run = ev.load_run(out)
-    assert run.label == "DE-MADDPG" and run.step == 1
+    assert run.label == "DMDDPG" and run.step == 1
     for a, b in zip(jax.tree.leaves(run.actor_params), jax.tree.leaves(state.actor.params)):
         np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
     size = sum(os.path.getsize(os.path.join(d, f)) for d, _, fs in os.walk(out) for f in fs)
@@ -217,7 +217,7 @@ def test_eval_cli_on_checkpoint(tiny_run, tmp_path, capsys):
                             "--chunk-steps", "10"])
     assert code == 0
     printed = capsys.readouterr().out
-    assert "Table 4 layout" in printed and "DE-MADDPG" in printed
+    assert "Table 4 layout" in printed and "DMDDPG" in printed
     data = json.load(open(out / "eval.json"))
     (result,) = data["results"]
     assert result["run"] == run_dir and result["checkpoint_step"] == 1
