@@ -1,7 +1,7 @@
 """Train DMDDPG, MADDPG or DDPG on the shaft-hole assembly task.
 
     python train.py                                   # GPU: DMDDPG, square hole, paper preset
-                                                      # no GPU: a small CPU preset (minutes)
+                                                      # no GPU: the guided cpu_guided preset, 1-3 min
     python train.py --algo maddpg --task round --num-seeds 3 --out runs/maddpg_round
     python train.py --out runs/maddpg_round --resume  # continue a stopped run exactly
 
@@ -17,56 +17,16 @@ import os
 import sys
 import time
 
-# Flag name → (TrainConfig field, type, help). Defaults come from the preset, so every flag
-# defaults to "not given" and only given flags override the preset.
-CONFIG_FLAGS: dict[str, tuple[str, type, str]] = {
-    "--algo": ("algo", str, "dmddpg (Sec 3.3), maddpg (Sec 2.1) or ddpg (single agent, Sec 4.3.1)"),
-    "--task": ("task", str, "square or round hole (Sec 4.2.2)"),
-    "--backend": ("backend", str, "mjx (contact physics) or kinematic (fast toy, no contact)"),
-    "--experiment": ("experiment", int, "hole-pose randomization of Sec 5.3: 1 fixed, 2 position "
-                     "varied (±0.1 m), 3 tilted 45°, 4 both"),
-    "--num-envs": ("num_envs", int, "parallel envs"),
-    "--total-episodes": ("total_episodes", int, "stop after this many finished episodes (paper: 15000)"),
-    "--seed": ("seed", int, "PRNG seed"),
-    "--num-seeds": ("num_seeds", int, "independent learners trained side by side (vmap) for spread"),
-    "--max-episode-steps": ("max_episode_steps", int, "env step limit per episode"),
-    "--batch-size": ("batch_size", int, "transitions per gradient update (paper: 64)"),
-    "--updates-per-step": ("updates_per_step", int, "gradient updates per vector env step"),
-    "--hidden-width": ("hidden_width", int, "width of the hidden layers of every network"),
-    "--actor-lr": ("actor_lr", float, "actor learning rate (paper: 1e-4)"),
-    "--critic-lr": ("critic_lr", float, "critic learning rate (paper: 1e-3)"),
-    "--gamma": ("gamma", float, "discount (paper: 0.99)"),
-    "--tau": ("tau", float, "soft target update rate (paper: 0.01)"),
-    "--exploration-noise": ("exploration_noise", float, "std of the exploration noise, action units"),
-    "--exploration-noise-min": ("exploration_noise_min", float,
-                                "spread the noise std over the learner envs, geometrically from this "
-                                "value to --exploration-noise (0: one std for all)"),
-    "--greedy-fraction": ("greedy_fraction", float,
-                          "share of envs run by the actor without noise, to log greedy_success_rate "
-                          "while training (0: off)"),
-    "--noise-type": ("noise_type", str, "gaussian or ou (Ornstein-Uhlenbeck)"),
-    "--warmup-steps": ("warmup_steps", int, "random-action transitions before learning starts"),
-    "--replay-capacity": ("replay_capacity", int, "transitions held by the replay buffer"),
-    "--twin-critics": ("twin_critics", bool, "TD3 twin critics: 0 or 1"),
-    "--target-noise": ("target_noise", float, "TD3 target policy smoothing std (0: off)"),
-    "--policy-delay": ("policy_delay", int, "TD3 delayed actor: actor update every N critic updates"),
-    "--n-step": ("n_step", int, "n-step returns (1: off)"),
-    "--expert-fraction": ("expert_fraction", float, "share of envs driven by the scripted expert "
-                          "(demonstrations in the replay; 0: off)"),
-    "--expert-noise": ("expert_noise", float, "std of the noise on the expert envs' actions"),
-    "--expert-align-position": ("expert_align_position", float, "the expert's lateral gate for "
-                                "its descent, m (default 0.0002)"),
-    "--expert-align-angle": ("expert_align_angle", float, "the expert's orientation gate for its "
-                             "descent, rad (default 0.2 deg)"),
-    "--bc-weight": ("bc_weight", float, "weight of behaviour cloning toward the expert's labels in "
-                    "the actor loss (0: off)"),
-    "--bc-anneal-steps": ("bc_anneal_steps", int, "anneal the BC weight to 0 over N updates (0: constant)"),
-    "--bc-q-filter": ("bc_q_filter", bool, "clone only where Q(S, a_expert) > Q(S, pi(o)): 0 or 1"),
-    "--bc-q-normalize": ("bc_q_normalize", bool, "TD3+BC: divide the actor's Q term by |Q|: 0 or 1"),
-    "--steps-per-chunk": ("steps_per_chunk", int, "vector env steps per jitted chunk (one log row)"),
-    "--checkpoint-every": ("checkpoint_every", int, "save a checkpoint every N chunks"),
-    "--keep-checkpoints": ("keep_checkpoints", int, "number of newest checkpoints kept"),
-}
+from mjx_assembly.cli_fields import field_flags
+from mjx_assembly.first_run import outcome_line, startup_line
+from mjx_assembly.training import DEFAULT_CPU_OVERRIDES, DEFAULT_CPU_PRESET, TrainConfig
+
+# Flag name → (TrainConfig field, type, help), generated from TrainConfig's fields and the docstring
+# under each (--env sets env_overrides). Defaults come from the preset, so every flag defaults to
+# "not given" and only given flags override the preset.
+_FIELD_FLAGS = field_flags(TrainConfig, exclude=("env_overrides",))
+CONFIG_FLAGS: dict[str, tuple[str, type, str]] = {f.flag: (f.field, f.type, f.help) for f in _FIELD_FLAGS}
+FLAG_CHOICES: dict[str, tuple] = {f.flag: f.choices for f in _FIELD_FLAGS if f.choices}
 # Flags that may change when resuming (they do not change what one chunk computes).
 RESUMABLE = {"total_episodes", "checkpoint_every", "keep_checkpoints"}
 
@@ -93,14 +53,12 @@ def build_parser() -> OneLineParser:
     p = OneLineParser(prog="train.py", description=__doc__,
                       formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--preset", choices=tuple(PRESETS_DOC), default=None,
-                   help="; ".join(f"{k}: {v}" for k, v in PRESETS_DOC.items())
-                   + " Default: paper with a GPU, cpu without one.")
-    choices = {"--algo": ("dmddpg", "maddpg", "ddpg"), "--task": ("square", "round"),
-               "--backend": ("mjx", "kinematic"), "--experiment": (1, 2, 3, 4),
-               "--noise-type": ("gaussian", "ou")}
+                   help=" ".join(f"{k}: {v}" for k, v in PRESETS_DOC.items())
+                   + f" Default: paper with a GPU, {DEFAULT_CPU_PRESET} without one.")
+    group = p.add_argument_group("training settings (each defaults to the preset's value)")
     for flag, (field, typ, text) in CONFIG_FLAGS.items():
-        p.add_argument(flag, dest=field, type=_bool if typ is bool else typ, default=None,
-                       choices=choices.get(flag), help=text + " (default: from the preset)")
+        group.add_argument(flag, dest=field, type=_bool if typ is bool else typ, default=None,
+                           choices=FLAG_CHOICES.get(flag), help=text)
     p.add_argument("--env", action="append", default=[], metavar="FIELD=VALUE",
                    help="override any EnvConfig field, e.g. --env shaping_potential=1.0 "
                         "--env start_noise=0.05 (repeatable; values parsed as JSON, else text)")
@@ -195,15 +153,15 @@ def resolve(argv: list[str] | None = None):
         parser.error(_name_flag(str(e), given))
     name = args.preset
     if name is None:
-        name = "paper" if _has_gpu() else "cpu"
+        name = "paper" if _has_gpu() else DEFAULT_CPU_PRESET
+        if name == DEFAULT_CPU_PRESET:
+            given = {**DEFAULT_CPU_OVERRIDES, **given}
     try:
         config = preset(name, **given)
     except (ConfigError, TypeError) as e:
         parser.error(_name_flag(str(e), given))
-    if args.preset is None and name == "cpu":
-        print("train.py: no GPU found: running the small 'cpu' preset instead (kinematic toy env, "
-              "a few minutes). The full run, on a GPU machine:\n    python train.py --preset paper"
-              + "".join(f" {a}" for a in (argv if argv is not None else sys.argv[1:])), flush=True)
+    if args.preset is None and name == DEFAULT_CPU_PRESET:
+        print(startup_line(argv if argv is not None else sys.argv[1:]), flush=True)
     out = args.out or os.path.join(
         "runs", f"{config.algo}_{config.task}_seed{config.seed}_{time.strftime('%Y%m%d-%H%M%S')}")
     if os.path.isdir(os.path.join(out, "checkpoints")) and os.listdir(os.path.join(out, "checkpoints")):
@@ -233,7 +191,7 @@ def main(argv: list[str] | None = None) -> int:
     import jax
 
     from mjx_assembly.checkpointing import Checkpointer
-    from mjx_assembly.logging_utils import MetricsWriter, Progress, summary
+    from mjx_assembly.logging_utils import MetricsWriter, Progress, Ticker, summary
     from mjx_assembly.distributed import describe, make_mesh, make_sharded_train
     from mjx_assembly.training import build_env, chunk_row, seed_key
 
@@ -256,7 +214,8 @@ def main(argv: list[str] | None = None) -> int:
         chunk, wall_offset = 0, 0.0
     with open(os.path.join(out, "config.json"), "w") as f:
         json.dump(config_json, f, indent=2)
-    compiled = run_chunk.lower(state).compile()
+    with Ticker("train.py: compiling the training chunk (XLA; 10-60 s on a CPU)"):
+        compiled = run_chunk.lower(state).compile()
     compile_s = time.time() - t_compile
     print(f"train.py: {config.algo} on {config.task} ({config.backend}), preset {preset_name}, "
           f"{config.num_envs} envs x {config.num_seeds} seed(s); compiled in {compile_s:.1f} s; "
@@ -265,6 +224,8 @@ def main(argv: list[str] | None = None) -> int:
 
     writer = MetricsWriter(out, tensorboard=not args.no_tensorboard,
                            resume_from_chunk=chunk if args.resume else None)
+    if writer.note:
+        print(f"train.py: {writer.note}", flush=True)
     steps_per_chunk = config.steps_per_chunk * config.num_envs * config.num_seeds
 
     def episodes_done(row) -> int:
@@ -303,12 +264,15 @@ def main(argv: list[str] | None = None) -> int:
 
     from mjx_assembly.logging_utils import read_metrics
 
-    print(f"train.py: {summary(read_metrics(out))}", flush=True)
+    rows = read_metrics(out)
+    print(f"train.py: {summary(rows)}", flush=True)
     print(f"train.py: wrote {out}/config.json, {out}/metrics.jsonl, {out}/checkpoints/", flush=True)
-    if preset_name == "cpu" and not args.resume:
+    default_run = args.preset is None and not args.resume and preset_name == DEFAULT_CPU_PRESET
+    if default_run:
         print("train.py: full paper run on a GPU: python train.py --preset paper "
               f"--algo {config.algo} --task {config.task} --out runs/{config.algo}_{config.task}",
               flush=True)
+    print(outcome_line(rows, out, default_run), flush=True)
     return 0
 
 

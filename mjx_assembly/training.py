@@ -31,8 +31,9 @@ from mjx_assembly.types import Counters, LearnerState, Transition
 PRESETS_DOC = {
     "paper": "Table 3: γ 0.99, actor lr 1e-4, critic lr 1e-3, τ 0.01, batch 64, 15000 episodes.",
     "gpu": "thousands of envs on one GPU: 4096 envs, batch 4096, 16 updates per vector step.",
-    "cpu": "tiny: kinematic toy env near the paper's task (50-step episodes, shaping, joint angles "
-           "observed, TD3 tricks), 16 envs, small nets; about a minute on a laptop CPU.",
+    "cpu": "tiny, unguided: kinematic toy env with a start near the hole (50-step episodes, "
+           "shaping, joint angles observed, TD3 tricks), 16 envs, small nets; its return rises "
+           "but its success stays near 0.",
     "cpu_guided": "kinematic toy (with rigid walls) from the paper's start pose with expert guidance "
                   "(a quarter of the envs run the scripted expert, behaviour cloning toward its "
                   "labels on every state), Cartesian actions (1 mm sideways near the hole), joint "
@@ -41,6 +42,16 @@ PRESETS_DOC = {
     "gpu_guided": "the guided levers of cpu_guided on the mjx env at GPU scale: 4096 envs, batch "
                   "4096, 16 updates per vector step.",
 }
+
+# What ``python train.py`` runs without a GPU: the one place that names it, so that a better CPU
+# preset (e.g. a reward-only one) replaces it here. The budget makes that first run end, within a
+# few minutes on a CPU, with an actor that assembles, and noise-free envs report that honestly while
+# it trains (greedy_success_rate); both are flags like any other, shown in train.py's start-up line.
+DEFAULT_CPU_PRESET = "cpu_guided"
+DEFAULT_CPU_OVERRIDES: dict[str, Any] = {"total_episodes": 400, "greedy_fraction": 0.125}
+# Measured (benchmarks/LEVERS_CPU.md, "The default CPU run"): seeds 0, 1, 2.
+DEFAULT_CPU_EXPECTED = ("expected on the kinematic toy: 100% noise-free success from chunk 5-12 on, "
+                        "and 32/32 of eval.py's deterministic trials (seeds 0-2 measured)")
 
 # The levers the guided presets share (benchmarks/LEVERS_CPU.md measures each of them).
 # Cartesian actions are what made the learned actor precise enough to insert (0/32 deterministic
@@ -71,7 +82,7 @@ class TrainConfig:
     backend: Literal["mjx", "kinematic"] = "mjx"
     """Env physics: 'mjx' contact physics, or the 'kinematic' toy (no contact)."""
 
-    experiment: int = 1
+    experiment: Literal[1, 2, 3, 4] = 1
     """Hole-pose randomization of Sec 5.3: 1 fixed, 2 position varied, 3 tilted 45°, 4 both."""
 
     max_episode_steps: int = 1000

@@ -1,0 +1,188 @@
+"""What a new user sees (issue 17): clean output, compile and progress lines, help generated from
+TrainConfig's docstrings, a TensorBoard note, and a default CPU run that assembles."""
+
+from __future__ import annotations
+
+import io
+import json
+import os
+import re
+import subprocess
+import sys
+
+import pytest
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+sys.path.insert(0, ROOT)
+
+
+def _run(args: list[str], timeout: int = 300, **env) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, *args], cwd=ROOT, capture_output=True, text=True,
+                          timeout=timeout, env={**os.environ, "PYTHONPATH": ROOT, **env})
+
+
+# --- clean output ------------------------------------------------------------------------------
+
+ENTRY_POINTS = [
+    ["train.py", "--help"],
+    ["eval.py", "--help"],
+    ["-m", "mjx_assembly.checkpointing", "--help"],
+    ["-m", "mjx_assembly.plots", "--help"],
+    ["-c", "import mjx_assembly, mujoco.mjx"],
+]
+
+
+@pytest.mark.parametrize("args", ENTRY_POINTS, ids=lambda a: " ".join(a)[:40])
+def test_entry_points_print_no_warp_notice(args):
+    proc = _run(args)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    for stream in (proc.stdout, proc.stderr):
+        assert "Failed to import" not in stream and "warp" not in stream.lower(), stream[:2000]
+
+
+def test_quiet_import_drops_only_the_warp_notices(capsys):
+    from mjx_assembly._quiet import quiet_mjx_import
+
+    with quiet_mjx_import():
+        print("Failed to import warp: No module named 'warp'")
+        print("Failed to import mujoco_warp: No module named 'warp'")
+        print("something else")
+    assert capsys.readouterr().out == "something else\n"
+
+
+# --- compile line and progress ----------------------------------------------------------------
+
+def test_ticker_writes_start_and_done_lines_off_a_terminal():
+    from mjx_assembly.logging_utils import Ticker
+
+    stream = io.StringIO()
+    with Ticker("compiling x", stream=stream) as ticker:
+        pass
+    lines = stream.getvalue().splitlines()
+    assert lines[0] == "compiling x ..." and re.fullmatch(r"compiling x: done in \d+\.\d s", lines[1])
+    assert "\r" not in stream.getvalue() and ticker.elapsed >= 0
+
+
+def test_rollout_progress_counts_every_step_once(monkeypatch):
+    """The expert on the kinematic toy: the bar reaches its total although trials end early, and
+    the compile line comes first."""
+    import jax
+
+    from mjx_assembly import evaluation, logging_utils, make_env
+
+    seen = []
+
+    class Recorder(logging_utils.RolloutProgress):
+        def update(self, steps):
+            seen.append(steps)
+            super().update(steps)
+
+    monkeypatch.setattr(logging_utils, "RolloutProgress", Recorder)
+    env = make_env("square", backend="kinematic", max_episode_steps=150)
+    config = evaluation.EvalConfig(trials=3, batch_trials=2, chunk_steps=40)
+    out = io.StringIO()
+    monkeypatch.setattr(sys, "stdout", out)
+    records = evaluation.evaluate_policy(env, evaluation.expert_policy(env), config, progress="expert")
+    assert records["success"].shape == (3,)
+    assert sum(seen) == 2 * 160  # two batches of ceil(150 / 40) = 4 scans of 40 steps
+    assert out.getvalue().startswith("expert: compiling the rollout ...\n")
+    del jax
+
+
+# --- train.py --help -----------------------------------------------------------------------------
+
+OLD_FLAGS = ("--algo --task --backend --experiment --num-envs --total-episodes --seed --num-seeds "
+             "--max-episode-steps --batch-size --updates-per-step --hidden-width --actor-lr --critic-lr "
+             "--gamma --tau --exploration-noise --exploration-noise-min --greedy-fraction --noise-type "
+             "--warmup-steps --replay-capacity --twin-critics --target-noise --policy-delay --n-step "
+             "--expert-fraction --expert-noise --expert-align-position --expert-align-angle --bc-weight "
+             "--bc-anneal-steps --bc-q-filter --bc-q-normalize --steps-per-chunk --checkpoint-every "
+             "--keep-checkpoints").split()
+
+
+def test_help_is_generated_from_the_config_docstrings():
+    import train
+    from mjx_assembly.cli_fields import attribute_docstrings
+    from mjx_assembly.training import TrainConfig
+
+    docs = attribute_docstrings(TrainConfig)
+    assert set(train.CONFIG_FLAGS) >= set(OLD_FLAGS)
+    field, typ, text = train.CONFIG_FLAGS["--tau"]
+    assert field == "tau" and typ is float and text == " ".join(docs["tau"].split())
+    assert train.FLAG_CHOICES["--algo"] == ("dmddpg", "maddpg", "ddpg")
+    assert train.FLAG_CHOICES["--experiment"] == (1, 2, 3, 4)
+    # A reference to another field reads as its flag.
+    assert "--exploration-noise" in train.CONFIG_FLAGS["--exploration-noise-min"][2]
+    text = " ".join(train.build_parser().format_help().split())
+    assert "from the preset" not in text and "(default 0" not in text and ".;" not in text
+    assert text.count("preset's value") == 1
+
+
+# --- TensorBoard --------------------------------------------------------------------------------
+
+def test_metrics_writer_notes_a_missing_tensorboardx(tmp_path, monkeypatch):
+    from mjx_assembly.logging_utils import MetricsWriter
+
+    monkeypatch.setitem(sys.modules, "tensorboardX", None)  # import fails as if not installed
+    writer = MetricsWriter(str(tmp_path))
+    writer.close()
+    assert 'pip install -e ".[tensorboard]"' in writer.note
+    writer = MetricsWriter(str(tmp_path), tensorboard=False)
+    writer.close()
+    assert writer.note is None
+
+
+# --- the default CPU run -------------------------------------------------------------------------
+
+def _greedy_rows(rates_counts):
+    return [{"chunk": i + 1, "greedy_success_rate": r, "greedy_episodes_this_chunk": n}
+            for i, (r, n) in enumerate(rates_counts)]
+
+
+def test_outcome_line_pools_the_noise_free_episodes_of_recent_chunks():
+    from mjx_assembly.first_run import outcome_line
+
+    rows = _greedy_rows([(0.0, 2)] * 5 + [(None, 0), (1.0, 2)] * 5)  # the last 10: 5 x 2 episodes, all
+    line = outcome_line(rows, "runs/x", default_run=True)
+    assert "noise-free success 100% over the last 10 chunks (10 episodes" in line
+    assert "expected" in line and line.endswith("python eval.py --checkpoint runs/x")
+    line = outcome_line(_greedy_rows([([0.5, None], [2, 0]), ([1.0, 0.0], [2, 2])]), "r", False)
+    assert "noise-free success 50% over the last 2 chunks (6 episodes" in line and "expected" not in line
+    line = outcome_line([{"chunk": 1, "success_rate": 0.0}], "r", False)
+    assert "not measured" in line
+
+
+def test_default_cpu_run_is_the_guided_preset_with_its_budget(capsys):
+    import train
+    from mjx_assembly.training import DEFAULT_CPU_OVERRIDES, DEFAULT_CPU_PRESET, preset
+
+    _, config, name, _ = train.resolve(["--out", "/tmp/unused", "--seed", "3"])
+    assert name == DEFAULT_CPU_PRESET == "cpu_guided"
+    assert config == preset("cpu_guided", seed=3, **DEFAULT_CPU_OVERRIDES)
+    assert config.greedy_fraction > 0 and config.expert_fraction > 0
+    out = capsys.readouterr().out
+    assert "expert-guided 'cpu_guided'" in out
+    assert "--preset cpu_guided --total-episodes=400 --greedy-fraction=0.125 --out /tmp/unused --seed 3" in out
+    _, config, _, _ = train.resolve(["--out", "/tmp/unused", "--total-episodes", "7"])
+    assert config.total_episodes == 7  # a given flag still wins
+
+
+@pytest.mark.slow
+def test_python_train_py_on_a_cpu_assembles(tmp_path):
+    """`python train.py` as a new user runs it (no preset, no flags but --out): within minutes its
+    noise-free actor assembles, and its last line says so; eval.py's deterministic trials agree.
+    About 2 minutes on a 2-core CPU, 1.5 more for the evaluation."""
+    out = str(tmp_path / "first")
+    proc = _run(["train.py", "--out", out, "--no-progress"], timeout=900)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    lines = proc.stdout.strip().splitlines()
+    assert "compiling the training chunk" in proc.stdout
+    match = re.search(r"noise-free success (\d+)% over the last", lines[-1])
+    assert match and int(match[1]) >= 90, lines[-1]
+    assert "expected" in lines[-1] and f"python eval.py --checkpoint {out}" in lines[-1]
+    proc = _run(["eval.py", "--checkpoint", out, "--trials", "8", "--out", str(tmp_path / "eval")])
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    with open(tmp_path / "eval" / "eval.json") as f:
+        summary = json.load(f)["results"][0]["summary"]
+    assert summary["success_rate"] >= 0.875, summary
+
