@@ -102,7 +102,7 @@ def export_policy(run_dir: str, out_dir: str, step: int | None = None) -> int:
     The result (``config.json``, ``metrics.jsonl``, ``checkpoints/<step>/``) loads with
     ``eval.py --checkpoint out_dir`` like the full run, but holds kilobytes instead of the learner
     state (replay buffer, env states, optimizer moments), so trained policies can ship in the repo.
-    Returns the exported step.
+    It also holds the actor for numpy alone (``write_numpy_actor``). Returns the exported step.
     """
     import json
     import shutil
@@ -127,7 +127,52 @@ def export_policy(run_dir: str, out_dir: str, step: int | None = None) -> int:
         state=ocp.args.StandardSave({"actor": {"params": params}})), force=True)
     manager.wait_until_finished()
     manager.close()
+    write_numpy_actor(run, out_dir)
     return run.step
+
+
+def write_numpy_actor(run, out_dir: str) -> None:
+    """``out_dir/actor.npz`` + ``policy.json`` + ``policy.py``: the actor of ``run`` (an
+    ``evaluation.LoadedRun``) in the numpy-only form that ``mjx_assembly.inference.load`` runs."""
+    import json
+    import shutil
+
+    import numpy as np
+
+    from mjx_assembly import inference
+    from mjx_assembly.evaluation import config_dict
+    from mjx_assembly.training import build_env
+
+    env = build_env(run.train_config)
+    mlp = run.actor_params["params"]["MLP_0"]
+    names = sorted(mlp, key=lambda n: int(n.rsplit("_", 1)[1]))
+    # networks.Actor: ReLU between the dense layers, tanh on the last.
+    activations = ["relu"] * (len(names) - 1) + ["tanh"]
+    arrays = {f"{n}/{k}": np.asarray(mlp[n][k], np.float32) for n in names for k in ("kernel", "bias")}
+    np.savez(os.path.join(out_dir, "actor.npz"), **arrays)
+    layout = run.model.layout
+    agents = [{"obs_indices": [int(i) for i, m in zip(ix, mask) if m > 0],
+               "action_indices": [int(i) for i in act]}
+              for ix, mask, act in zip(layout.obs_indices, layout.obs_mask, layout.action_indices)]
+    spec = {
+        "format": inference.FORMAT,
+        "algo": run.train_config.algo,
+        "num_seeds": run.num_seeds,
+        "observation": {"size": int(env.obs_size),
+                        "fields": [{"name": k, "indices": [int(i) for i in v]}
+                                   for k, v in env.obs_layout.items()]},
+        "action_size": int(env.action_size),
+        "action": ("joint increments, 1 = max_joint_step" if env.config.action_space == "joint" else
+                   "Cartesian tip step in the hole frame (env.joint_step_of)"),
+        "agents": agents,
+        "layers": names,
+        "activations": activations,
+        "env_config": config_dict(env.config),
+        "checkpoint_step": run.step,
+    }
+    with open(os.path.join(out_dir, "policy.json"), "w") as f:
+        json.dump(spec, f, indent=1)
+    shutil.copyfile(inference.__file__, os.path.join(out_dir, "policy.py"))
 
 
 def main() -> None:
