@@ -176,7 +176,8 @@ def main(argv: list[str] | None = None) -> int:
             path = video_mod.render_rollouts(env, policy, args.video, trials=args.video_trials,
                                              seed=args.seed, max_steps=eval_config.max_steps,
                                              camera=args.camera, fps=args.fps,
-                                             title=f"{label} | {task} | experiment {e}")
+                                             title=f"{label} | {task} | experiment {e}",
+                                             progress=f"eval.py: video of {label}")
         except video_mod.RenderError as err:
             sys.stderr.write(f"eval.py: error: {err}\n")
             return 2

@@ -20,10 +20,10 @@ import time
 
 import jax
 import jax.numpy as jnp
-from mujoco import mjx
 
-from mjx_assembly import make_env
+from mjx_assembly import make_env  # imports mujoco.mjx without its Warp notices (mjx_assembly._quiet)
 from mjx_assembly.env import full_float32
+from mujoco import mjx
 
 
 def _time(fn, *args, repeats: int):

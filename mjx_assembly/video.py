@@ -273,23 +273,38 @@ def write_video(path: str, frames: list[np.ndarray], fps: int = 10) -> str:
 
 def render_rollouts(env, policy, path: str, trials: int = 2, seed: int = 0, max_steps: int | None = None,
                     camera: str = "closeup", fps: int = 10, width: int = 400, height: int = 300,
-                    title: str = "", chunk_steps: int = 25) -> str:
-    """Roll out ``trials`` first episodes of ``policy`` and write them one after another to ``path``."""
+                    title: str = "", chunk_steps: int = 25, progress: str | None = None) -> str:
+    """Roll out ``trials`` first episodes of ``policy`` and write them one after another to ``path``.
+
+    ``progress``: a label for a compile line and progress bar over the rollout, then a line while
+    the frames render (an MJX rollout compiles for a minute or so on a CPU, silently otherwise)."""
     import jax
 
     from mjx_assembly import evaluation
+    from mjx_assembly.logging_utils import RolloutProgress, Ticker
 
     select_gl_backend()
     max_steps = max_steps or env.config.max_episode_steps
     keys = jax.random.split(jax.random.PRNGKey(seed), trials)
-    records, traces = evaluation.rollout(env, policy, keys, max_steps, chunk_steps=chunk_steps, record=True)
+    bar = None
+    if progress is not None:
+        bar = RolloutProgress(progress, -(-max_steps // chunk_steps) * chunk_steps)
+    try:
+        records, traces = evaluation.rollout(env, policy, keys, max_steps, chunk_steps=chunk_steps,
+                                             record=True, on_chunk=bar.update if bar else None)
+    finally:
+        if bar is not None:
+            bar.close()
     renderer = FrameRenderer(env, width=width, height=height, camera=camera)
+    ticker = Ticker(f"{progress}: rendering {trials} rollout(s)").start() if progress else None
     try:
         frames = []
         for i in range(trials):
             frames += trial_frames(renderer, traces, records, i, title=title)
     finally:
         renderer.close()
+        if ticker is not None:
+            ticker.stop()
     return write_video(path, frames, fps=fps)
 
 

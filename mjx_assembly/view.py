@@ -17,6 +17,7 @@ import os
 import sys
 import time
 
+from mjx_assembly.logging_utils import RolloutProgress
 from mjx_assembly.names import display_name
 
 
@@ -130,9 +131,14 @@ def main(argv: list[str] | None = None) -> int:
         why = "" if args.gif else "no display found (DISPLAY unset): "
         return _write_gif(args, env, policy, title, why)
 
-    print(f"view: rolling out {title} ...", flush=True)
     keys = jax.random.split(jax.random.PRNGKey(args.seed), args.trials)
-    records, traces = ev.rollout(env, policy, keys, env.config.max_episode_steps, record=True)
+    max_steps = env.config.max_episode_steps
+    bar = RolloutProgress(f"view: {title}", -(-max_steps // 25) * 25)
+    try:
+        records, traces = ev.rollout(env, policy, keys, max_steps, chunk_steps=25, record=True,
+                                     on_chunk=bar.update)
+    finally:
+        bar.close()
     outcomes = [next((o for o in ev.OUTCOMES if records[o][i]), "running") for i in range(args.trials)]
     print(f"view: outcomes {', '.join(outcomes)}; playing in the MuJoCo viewer (close it to quit)",
           flush=True)
@@ -152,7 +158,7 @@ def _write_gif(args, env, policy, title: str, why: str) -> int:
     try:
         video.select_gl_backend()
         video.render_rollouts(env, policy, path, trials=args.trials, seed=args.seed,
-                              camera=args.camera, title=title)
+                              camera=args.camera, title=title, progress="view")
     except video.RenderError as e:
         sys.stderr.write(f"view: error: {e}\n")
         return 2

@@ -28,6 +28,8 @@ ENTRY_POINTS = [
     ["eval.py", "--help"],
     ["-m", "mjx_assembly.checkpointing", "--help"],
     ["-m", "mjx_assembly.plots", "--help"],
+    ["-m", "mjx_assembly.scene", "--help"],
+    ["benchmarks/env_throughput.py", "--help"],
     ["-c", "import mjx_assembly, mujoco.mjx"],
 ]
 
