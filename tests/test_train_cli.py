@@ -143,6 +143,9 @@ def test_max_seconds_stops_after_a_chunk_with_a_checkpoint(tmp_path, jax_cache):
     with open(os.path.join(out, "metrics.jsonl")) as f:
         assert [json.loads(l)["chunk"] for l in f] == [1]
     assert os.listdir(os.path.join(out, "checkpoints")) == ["1"]
+    # What a user sees: the compile line, and a last line that points at the evaluation.
+    assert "compiling the training chunk" in proc.stdout and "Failed to import" not in proc.stdout
+    assert proc.stdout.strip().splitlines()[-1].endswith(f"python eval.py --checkpoint {out}")
 
 
 @pytest.mark.slow
