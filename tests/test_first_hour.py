@@ -68,8 +68,6 @@ def test_ticker_writes_start_and_done_lines_off_a_terminal():
 def test_rollout_progress_counts_every_step_once(monkeypatch):
     """The expert on the kinematic toy: the bar reaches its total although trials end early, and
     the compile line comes first."""
-    import jax
-
     from mjx_assembly import evaluation, logging_utils, make_env
 
     seen = []
@@ -88,7 +86,6 @@ def test_rollout_progress_counts_every_step_once(monkeypatch):
     assert records["success"].shape == (3,)
     assert sum(seen) == 2 * 160  # two batches of ceil(150 / 40) = 4 scans of 40 steps
     assert out.getvalue().startswith("expert: compiling the rollout ...\n")
-    del jax
 
 
 # --- train.py --help -----------------------------------------------------------------------------

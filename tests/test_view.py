@@ -31,7 +31,6 @@ def test_view_writes_a_gif_without_a_display(tmp_path):
 def test_view_replays_the_rollout_in_the_viewer(monkeypatch):
     """The interactive path with mujoco.viewer replaced by a stand-in that closes after a while:
     every live step of the trace reaches the viewer, with the trace's joint angles."""
-    import mujoco
     import mujoco.viewer
     import numpy as np
 
@@ -66,7 +65,6 @@ def test_view_replays_the_rollout_in_the_viewer(monkeypatch):
     monkeypatch.setattr(view.time, "sleep", lambda s: None)
     view.play(env, traces, {}, trials=1)
     np.testing.assert_allclose(np.stack(seen), qpos[0, :steps], atol=1e-6)
-    del mujoco
 
 
 def test_view_help_is_clean():
