@@ -54,9 +54,10 @@ PRESETS_DOC = {
 # kinematics (the env's start_curriculum).
 _RL = dict(
     twin_critics=True, target_noise=0.2, policy_delay=2, exploration_noise=0.1,
-    exploration_noise_min=0.01, greedy_fraction=0.0625, n_step=3, max_episode_steps=150,
+    exploration_noise_min=0.01, greedy_fraction=0.0625, n_step=3, max_episode_steps=300,
     reward_scale=0.01, action_penalty=0.1,
-    env_overrides=(("shaping_potential", 1.0), ("shaping_target_depth", 0.095),
+    env_overrides=(("shaping_potential", 10.0), ("shaping_orientation", 1.0),
+                   ("shaping_target_depth", 0.095),
                    ("obs_joint_angles", True), ("obs_relative_pose", True),
                    ("success_value_bonus", True), ("insertion_reward", "increasing"),
                    ("action_space", "cartesian"), ("fine_lateral_step", 0.0002),
