@@ -95,8 +95,10 @@ class EnvConfig:
     coarse so the insertion is no slower."""
 
     fine_rotation_step: float = 0.0
-    """'cartesian' only: tip rotation per step at action ±1 in the same region as
-    ``fine_lateral_step``, rad; 0 keeps ``max_rotation_step`` everywhere (default). Inside the bore
+    """'cartesian' only: tip rotation per step at action ±1 below the hole's entrance, rad,
+    ramping up to ``max_rotation_step`` at ``fine_lateral_height`` above it (by height alone, so a
+    tip that reaches the axis still turned far off it aligns at full speed); 0 keeps
+    ``max_rotation_step`` everywhere (default). Inside the bore
     the shaft tolerates about 0.4 mm / 100 mm ≈ 0.23° of tilt: at 2° per unit any exploratory
     rotation there collides, so a learner without demonstrations never sees an insertion."""
 

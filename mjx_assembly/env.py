@@ -344,11 +344,15 @@ class AssemblyEnv:
         outside = jnp.maximum(jnp.linalg.norm(rel[:2]) / c.fine_lateral_radius,
                               rel[2] / c.fine_lateral_height)
         blend = jnp.clip(outside - 1.0, 0.0, 1.0)
-        def scale(fine, full):
+        # Rotation is fine only by height: the bore bounds the tilt, not the approach, and a tip
+        # that reaches the axis still turned far off it must keep full-size rotations to align.
+        blend_rot = jnp.clip(rel[2] / c.fine_lateral_height, 0.0, 1.0)
+
+        def scale(fine, full, blend):
             return fine + (full - fine) * blend if fine > 0 else jnp.asarray(full, jnp.float32)
 
-        lateral = scale(c.fine_lateral_step, c.max_translation_step)
-        rotation = scale(c.fine_rotation_step, c.max_rotation_step)
+        lateral = scale(c.fine_lateral_step, c.max_translation_step, blend)
+        rotation = scale(c.fine_rotation_step, c.max_rotation_step, blend_rot)
         return jnp.concatenate([jnp.stack([lateral, lateral]), coarse[2:3], jnp.stack([rotation] * 3)])
 
     @full_float32
