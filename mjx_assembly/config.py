@@ -208,6 +208,7 @@ class EnvConfig:
     """Half-range in rad of uniform per-joint noise added to the start pose."""
 
     def __post_init__(self) -> None:
+        check_numbers(self)
         for field in dataclasses.fields(self):
             if field.type == "bool" and not isinstance(getattr(self, field.name), bool):
                 raise ConfigError(f"{field.name} must be True or False, got {getattr(self, field.name)!r}")
@@ -284,6 +285,38 @@ class EnvConfig:
 
     def replace(self, **changes) -> "EnvConfig":
         return dataclasses.replace(self, **changes)
+
+
+def check_numbers(config) -> None:
+    """Every ``float``, ``int`` and tuple-of-float field of a config dataclass holds finite numbers.
+
+    Run first in ``__post_init__``: a range test such as ``not x > 0`` lets NaN through (or, for
+    ``inf``, passes it), and a string from ``--env field=abc`` would fail inside a comparison with
+    a message that does not say what the field needs.
+    """
+    for field in dataclasses.fields(config):
+        kind = str(field.type).replace(" ", "")
+        value = getattr(config, field.name)
+        if kind == "float|None" and value is None:
+            continue
+        if kind in ("float", "float|None", "int"):
+            values = (value,)
+        elif kind.startswith("tuple[float"):
+            if not isinstance(value, tuple):
+                raise ConfigError(f"{field.name} needs a list of numbers, got {value!r}")
+            values = value
+        else:
+            continue
+        for v in values:
+            if kind == "int":
+                if not isinstance(v, int) or isinstance(v, bool):
+                    raise ConfigError(f"{field.name} needs an integer, got {value!r}")
+            elif not isinstance(v, (int, float)) or isinstance(v, bool):
+                what = "numbers" if isinstance(value, tuple) else "a number"
+                raise ConfigError(f"{field.name} needs {what}, got {value!r}")
+            elif not math.isfinite(v):
+                what = "hold finite numbers" if isinstance(value, tuple) else "be a finite number"
+                raise ConfigError(f"{field.name} must {what}, got {value!r}")
 
 
 def _positive(config: EnvConfig, *names: str) -> None:

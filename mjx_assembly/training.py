@@ -25,7 +25,7 @@ import numpy as np
 
 from mjx_assembly import replay
 from mjx_assembly.algorithms import ALGORITHMS, Nets, layout_for_env, make_model
-from mjx_assembly.config import BACKENDS, TASKS, ConfigError, EnvConfig, experiment_config
+from mjx_assembly.config import BACKENDS, TASKS, ConfigError, EnvConfig, check_numbers, experiment_config
 from mjx_assembly.types import Counters, LearnerState, Transition
 
 PRESETS_DOC = {
@@ -222,6 +222,7 @@ class TrainConfig:
         def fail(msg: str) -> None:
             raise ConfigError(msg)
 
+        check_numbers(self)
         if self.algo not in ALGORITHMS:
             fail(f"algo must be one of {tuple(ALGORITHMS)}, got {self.algo!r}")
         if self.task not in TASKS:
