@@ -4,18 +4,36 @@ A checkpoint holds everything in ``LearnerState`` (online and target parameters,
 replay buffer, env states, RNG, counters), so a restored run continues bit-for-bit where it
 stopped. The step number of a checkpoint is the number of chunks run. Restoring needs the target
 structure, which is ``jax.eval_shape(init, key)``: nothing is computed or compiled for it.
+
+Every checkpoint's ``meta`` item holds a checksum of each array (``digests``), computed on the
+device at save time and compared on restore, because orbax reads back bytes overwritten in place
+without complaint. A step that fails to read, fails its checksums or holds non-finite network
+parameters raises :class:`CheckpointError`; ``restore_latest_intact`` then falls back to the newest
+step that passes.
 """
 
 from __future__ import annotations
 
 import os
-from typing import Any
+import shutil
+import sys
+import time
+from typing import Any, Callable
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 import orbax.checkpoint as ocp
 
 from mjx_assembly.types import LearnerState
+
+# Subtrees of the learner state that hold network parameters and optimizer moments: these must be
+# finite in a checkpoint worth resuming (the replay and env states may hold NaN legitimately).
+NETWORK_PREFIXES = ("actor/", "global_critic/", "local_critic/")
+
+
+class CheckpointError(Exception):
+    """A checkpoint step that cannot be used (unreadable, damaged or non-finite): one line."""
 
 
 class Checkpointer:
@@ -23,10 +41,9 @@ class Checkpointer:
 
     def __init__(self, directory: str, every: int, keep: int):
         self.every = every
-        self.manager = ocp.CheckpointManager(
-            os.path.abspath(directory),
-            options=ocp.CheckpointManagerOptions(max_to_keep=keep, create=True),
-        )
+        self.directory = os.path.abspath(directory)
+        self._options = ocp.CheckpointManagerOptions(max_to_keep=keep, create=True)
+        self.manager = ocp.CheckpointManager(self.directory, options=self._options)
 
     def latest_step(self) -> int | None:
         return self.manager.latest_step()
@@ -42,21 +59,62 @@ class Checkpointer:
         """Save ``state`` as step ``chunk`` (asynchronous; ``wait`` or ``close`` to finish)."""
         if not (force or self.should_save(chunk)) or chunk in self.all_steps():
             return False
-        args = ocp.args.Composite(state=ocp.args.StandardSave(_strip_empty(state)),
+        stripped = _strip_empty(state)
+        args = ocp.args.Composite(state=ocp.args.StandardSave(stripped),
                                   config=ocp.args.JsonSave(config),
-                                  meta=ocp.args.JsonSave(meta or {}))
+                                  meta=ocp.args.JsonSave({**(meta or {}), "digests": digests(stripped)}))
         return bool(self.manager.save(chunk, args=args, force=True))
 
     def restore(self, abstract_state: Any, step: int | None = None) -> tuple[LearnerState, dict, dict]:
-        """(state, config dict, meta dict) of checkpoint ``step`` (default: the latest)."""
+        """(state, config dict, meta dict) of checkpoint ``step`` (default: the latest), checked
+        against its checksums; :class:`CheckpointError` for a step that fails."""
         step = self.latest_step() if step is None else step
         if step is None:
-            raise FileNotFoundError("no checkpoint to restore")
+            raise CheckpointError("no checkpoint to restore")
         abstract = jax.tree.map(ocp.utils.to_shape_dtype_struct, abstract_state)
-        out = self.manager.restore(step, args=ocp.args.Composite(
-            state=ocp.args.StandardRestore(_strip_empty(abstract)), config=ocp.args.JsonRestore(),
-            meta=ocp.args.JsonRestore()))
+        quiet_closed_loop_callbacks()
+        try:
+            out = self.manager.restore(step, args=ocp.args.Composite(
+                state=ocp.args.StandardRestore(_strip_empty(abstract)), config=ocp.args.JsonRestore(),
+                meta=ocp.args.JsonRestore()))
+        except Exception as e:  # orbax and tensorstore raise many kinds; all mean unreadable
+            raise CheckpointError(f"checkpoint step {step} is unreadable ({one_line(e)})") from None
+        if not isinstance(out["meta"], dict):
+            raise CheckpointError(f"checkpoint step {step} has no meta record")
+        verify(step, out["state"], out["meta"], NETWORK_PREFIXES)
         return _refill_empty(abstract, out["state"]), out["config"], out["meta"]
+
+    def restore_latest_intact(self, abstract_state: Any, warn: Callable[[str], None],
+                              set_aside: str | None = None) -> tuple[LearnerState, dict, dict]:
+        """``restore`` of the newest step that passes, calling ``warn`` with one line for each
+        newer step that does not. With ``set_aside`` (a directory), failed steps are moved there
+        rather than left in place, so that the continued run can save those step numbers again
+        and the newest-``keep`` rotation does not count them; nothing is deleted."""
+        steps = sorted(self.all_steps(), reverse=True)
+        if not steps:
+            raise CheckpointError("no checkpoint yet (the run stopped before its first save)")
+        failed = []
+        for i, step in enumerate(steps):
+            try:
+                out = self.restore(abstract_state, step)
+            except CheckpointError as e:
+                failed.append(step)
+                later = f"using step {steps[i + 1]} instead" if i + 1 < len(steps) else "no older step"
+                warn(f"{e}; {later}")
+                continue
+            if failed and set_aside:
+                self._set_aside(failed, set_aside)
+                warn(f"moved the failed step(s) {', '.join(map(str, failed))} to {set_aside}")
+            return out
+        raise CheckpointError(f"no intact checkpoint (steps {', '.join(map(str, steps))} all failed)")
+
+    def _set_aside(self, steps: list[int], where: str) -> None:
+        self.manager.close()
+        os.makedirs(where, exist_ok=True)
+        stamp = time.strftime("%Y%m%d-%H%M%S")
+        for step in steps:
+            shutil.move(os.path.join(self.directory, str(step)), os.path.join(where, f"{step}_{stamp}"))
+        self.manager = ocp.CheckpointManager(self.directory, options=self._options)
 
     def wait(self) -> None:
         self.manager.wait_until_finished()
@@ -75,6 +133,101 @@ def read_config(directory: str, step: int | None = None) -> dict:
     out = manager.restore(step, args=ocp.args.Composite(config=ocp.args.JsonRestore()))
     manager.close()
     return out["config"]
+
+
+# --- checksums -------------------------------------------------------------------------------------
+
+def _leaf_name(path) -> str:
+    return "/".join(str(getattr(k, "name", getattr(k, "key", getattr(k, "idx", k)))) for k in path)
+
+
+def _words(x: jax.Array) -> jax.Array:
+    """The bits of ``x`` as a flat uint32 vector (narrower types widened, wider ones split)."""
+    if x.dtype == jnp.bool_:
+        x = x.astype(jnp.uint8)
+    bits = x.dtype.itemsize * 8
+    if bits < 32:
+        return jax.lax.bitcast_convert_type(x, jnp.dtype(f"uint{bits}")).astype(jnp.uint32).ravel()
+    return jax.lax.bitcast_convert_type(x, jnp.uint32).ravel()
+
+
+@jax.jit
+def _digest_leaves(leaves: list[jax.Array]) -> tuple[list[jax.Array], list[jax.Array]]:
+    # Two position-weighted sums of the words modulo 2^32: exact integer arithmetic, so the result
+    # does not depend on the reduction order or on how the array is sharded; any change of one word
+    # changes the first sum (its weight is odd, hence invertible).
+    sums, finite = [], []
+    for x in leaves:
+        w = _words(x)
+        i = jnp.arange(w.shape[0], dtype=jnp.uint32)
+        a = jnp.sum(w * (i * jnp.uint32(2654435761) | jnp.uint32(1)))
+        b = jnp.sum(((w ^ (w >> 15)) * jnp.uint32(0x2C1B3C6D)) * (i + jnp.uint32(1)))
+        sums.append(jnp.stack([a, b]))
+        finite.append(jnp.all(jnp.isfinite(x)) if jnp.issubdtype(x.dtype, jnp.inexact)
+                      else jnp.bool_(True))
+    return sums, finite
+
+
+def _digest_tree(tree: Any) -> tuple[dict[str, str], dict[str, bool]]:
+    flat = jax.tree_util.tree_flatten_with_path(tree)[0]
+    if not flat:
+        return {}, {}
+    names = [_leaf_name(p) for p, _ in flat]
+    sums, finite = jax.device_get(_digest_leaves([jnp.asarray(x) for _, x in flat]))
+    return ({n: f"{int(s[0]):08x}{int(s[1]):08x}" for n, s in zip(names, sums)},
+            {n: bool(f) for n, f in zip(names, finite)})
+
+
+def digests(tree: Any) -> dict[str, str]:
+    """A checksum per array of ``tree``, keyed by its path (``actor/params/...``)."""
+    return _digest_tree(tree)[0]
+
+
+def verify(step: int, tree: Any, meta: dict, finite_prefixes: tuple[str, ...] = NETWORK_PREFIXES,
+           allow_nonfinite: bool = False) -> None:
+    """Raise :class:`CheckpointError` if a restored ``tree`` does not match the checksums in its
+    step's ``meta`` (every array it holds: a partial restore checks its part), or if one of its
+    arrays under ``finite_prefixes`` holds NaN or inf (unless ``allow_nonfinite``). A checkpoint
+    saved before checksums existed has no ``digests`` and is only checked for finiteness."""
+    got, finite = _digest_tree(tree)
+    stored = meta.get("digests")
+    if stored is not None:
+        for name, value in got.items():
+            if stored.get(name) != value:
+                raise CheckpointError(f"checkpoint step {step} is damaged: {name} does not match "
+                                      f"its checksum")
+    bad = [n for n, ok in finite.items() if not ok and n.startswith(finite_prefixes)]
+    if bad and not allow_nonfinite:
+        raise CheckpointError(f"checkpoint step {step} holds non-finite parameters ({bad[0]}"
+                              + (f" and {len(bad) - 1} more" if len(bad) > 1 else "") + ")")
+
+
+def quiet_closed_loop_callbacks() -> None:
+    """Drop the "Event loop is closed" reports of reads that finish after a failed restore.
+
+    When one array of a damaged step fails, orbax closes its event loop while TensorStore still
+    completes the other reads; each completion reports an unraisable RuntimeError with a traceback
+    (hundreds of them), burying the one line that says which step failed. Other unraisable
+    exceptions go to the previous hook. Idempotent.
+    """
+    previous = sys.unraisablehook
+    if getattr(previous, "_drops_closed_loop", False):
+        return
+
+    def hook(unraisable) -> None:
+        value = unraisable.exc_value
+        if isinstance(value, RuntimeError) and str(value) == "Event loop is closed":
+            return
+        previous(unraisable)
+
+    hook._drops_closed_loop = True
+    sys.unraisablehook = hook
+
+
+def one_line(e: BaseException) -> str:
+    """An exception as one line of at most 300 characters."""
+    text = " ".join(str(e).split())
+    return (text[:300] + "...") if len(text) > 300 else text or type(e).__name__
 
 
 # Orbax refuses zero-size arrays, and mjx.Data has some (e.g. ``act`` for a model without
@@ -105,9 +258,6 @@ def export_policy(run_dir: str, out_dir: str, step: int | None = None) -> int:
     Returns the exported step.
     """
     import json
-    import shutil
-
-    import numpy as np
 
     from mjx_assembly.evaluation import load_run, read_run_config
 
@@ -122,9 +272,10 @@ def export_policy(run_dir: str, out_dir: str, step: int | None = None) -> int:
         shutil.copyfile(metrics, os.path.join(out_dir, "metrics.jsonl"))
     manager = ocp.CheckpointManager(os.path.abspath(os.path.join(out_dir, "checkpoints")),
                                     options=ocp.CheckpointManagerOptions(max_to_keep=1, create=True))
-    params = jax.tree.map(np.asarray, run.actor_params)
+    tree = {"actor": {"params": jax.tree.map(np.asarray, run.actor_params)}}
     manager.save(run.step, args=ocp.args.Composite(
-        state=ocp.args.StandardSave({"actor": {"params": params}})), force=True)
+        state=ocp.args.StandardSave(tree), meta=ocp.args.JsonSave({"digests": digests(tree)})),
+        force=True)
     manager.wait_until_finished()
     manager.close()
     return run.step
