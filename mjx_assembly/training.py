@@ -548,6 +548,9 @@ def make_train(config: TrainConfig, env, sample_fn: Callable = replay.sample
                for k, v in _group_sums(prefix, mask * done, m).items()},
             **{k: jnp.mean(v) for k, v in m.items() if k.startswith("reward/")},
             **{k: v * learning for k, v in losses.items()},
+            "nan_action_steps": jnp.sum(m["nan_action"]),
+            "nonfinite_loss_steps": learning * jnp.any(jnp.stack(
+                [~jnp.isfinite(v) for v in losses.values()])).astype(jnp.float32),
         }
         c = ls.counters
         counters = Counters(vector_steps=c.vector_steps + 1,
@@ -590,6 +593,12 @@ def make_train(config: TrainConfig, env, sample_fn: Callable = replay.sample
                 out[k] = v / config.steps_per_chunk
         for k in loss_keys:
             out[k] = jnp.where(total["learning"] > 0, total[k] / learning_steps, jnp.nan)
+        # Counts rather than NaN values: a null loss in metrics.jsonl also means "no update yet".
+        out["nan_action_steps"] = total["nan_action_steps"]
+        out["nonfinite_loss_steps"] = total["nonfinite_loss_steps"]
+        out["nonfinite_params"] = jnp.logical_not(jnp.all(jnp.stack([
+            jnp.all(jnp.isfinite(x)) for x in jax.tree.leaves((ls.actor, ls.global_critic, ls.local_critic))
+            if jnp.issubdtype(x.dtype, jnp.inexact)]))).astype(jnp.int32)
         return ls, out
 
     if config.num_seeds == 1:
@@ -618,6 +627,26 @@ def exploration_scales(config: TrainConfig) -> np.ndarray:
     if config.exploration_noise_min > 0 and last - first > 1:
         scales[first:last] = np.geomspace(config.exploration_noise_min, config.exploration_noise, last - first)
     return scales
+
+
+def nonfinite_report(row: dict) -> str | None:
+    """What went non-finite in a chunk's row (``chunk_row``), or None: the learner diverged."""
+
+    def seeds(key: str) -> list[int]:
+        value = row.get(key) or 0
+        values = value if isinstance(value, list) else [value]
+        return [i for i, v in enumerate(values) if v]
+
+    parts = []
+    if seeds("nonfinite_loss_steps"):
+        parts.append("losses")
+    if seeds("nonfinite_params"):
+        parts.append("network parameters")
+    if not parts:
+        return None
+    bad = sorted(set(seeds("nonfinite_loss_steps")) | set(seeds("nonfinite_params")))
+    where = f" (seed {', '.join(map(str, bad))})" if isinstance(row.get("nonfinite_params"), list) else ""
+    return f"non-finite {' and '.join(parts)} in chunk {row['chunk']}{where}"
 
 
 def chunk_row(metrics: dict, num_envs: int) -> dict:
