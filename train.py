@@ -108,6 +108,9 @@ def build_parser() -> OneLineParser:
                    help="run directory (default: runs/<algo>_<task>_seed<seed>_<date-time>)")
     p.add_argument("--resume", action="store_true",
                    help="continue the run in --out from its latest checkpoint, with its stored config")
+    p.add_argument("--overwrite", action="store_true",
+                   help="start a fresh run in an --out that holds one, deleting its config, metrics "
+                        "and checkpoints")
     p.add_argument("--max-chunks", type=int, default=None,
                    help="stop after this many chunks in total (resumable sessions; tests)")
     p.add_argument("--max-seconds", type=float, default=None,
@@ -158,6 +161,7 @@ def _has_gpu() -> bool:
 def resolve(argv: list[str] | None = None):
     """Parse and validate everything (no compilation): (args, config, preset name, run dir)."""
     from mjx_assembly.config import ConfigError
+    from mjx_assembly.rundir import RunDirError, read_stored_config
     from mjx_assembly.training import TrainConfig, preset
 
     parser = build_parser()
@@ -174,17 +178,23 @@ def resolve(argv: list[str] | None = None):
     if args.resume:
         if args.out is None:
             parser.error("--resume needs --out RUN_DIR")
-        path = os.path.join(args.out, "config.json")
-        if not os.path.exists(path):
-            parser.error(f"--resume: no {path}")
-        with open(path) as f:
-            stored = json.load(f)
+        if args.overwrite:
+            parser.error("--resume continues the run in --out; --overwrite would delete it")
+        try:
+            stored = read_stored_config(args.out)
+        except RunDirError as e:
+            parser.error(str(e))
         fixed = sorted(set(given) - RESUMABLE)
         if fixed:
             parser.error(f"--resume continues the stored config; these flags cannot change: "
                          + ", ".join(fixed))
         try:
-            config = TrainConfig.from_dict(stored["config"]).replace(**given)
+            config = TrainConfig.from_dict(stored["config"])
+        except (ConfigError, TypeError, ValueError, AttributeError) as e:
+            parser.error(f"--resume: {os.path.join(args.out, 'config.json')} does not hold a valid "
+                         f"config ({' '.join(str(e).split())})")
+        try:
+            config = config.replace(**given)
         except (ConfigError, TypeError) as e:
             parser.error(_name_flag(str(e), given))
         return args, config, stored.get("preset", "?"), args.out
@@ -206,8 +216,6 @@ def resolve(argv: list[str] | None = None):
               + "".join(f" {a}" for a in (argv if argv is not None else sys.argv[1:])), flush=True)
     out = args.out or os.path.join(
         "runs", f"{config.algo}_{config.task}_seed{config.seed}_{time.strftime('%Y%m%d-%H%M%S')}")
-    if os.path.isdir(os.path.join(out, "checkpoints")) and os.listdir(os.path.join(out, "checkpoints")):
-        parser.error(f"--out {out} already holds checkpoints: pass --resume, or another --out")
     return args, config, name, out
 
 
@@ -223,19 +231,51 @@ def _check_devices(args, config) -> int:
         build_parser().error(str(e))
 
 
+def _claim_run_dir(args, out: str):
+    """Lock ``out`` for this run (refusing a second writer or a fresh run over another run), or a
+    one-line error and exit 2. Only the first process of a multi-host job writes the directory."""
+    import jax
+
+    from mjx_assembly.rundir import RunDirError, claim
+
+    if jax.process_index() > 0:
+        return None
+    try:
+        return claim(out, resume=args.resume, overwrite=args.overwrite)
+    except RunDirError as e:
+        build_parser().error(str(e))
+
+
+def _restore_intact(ckpt, abstract_state, out: str):
+    """The newest checkpoint of ``out`` that passes its checks, one warning line per newer one that
+    does not (set aside in ``out/checkpoints.damaged``), or a one-line error and exit 2."""
+    from mjx_assembly.checkpointing import CheckpointError
+
+    def warn(text: str) -> None:
+        sys.stderr.write(f"train.py: warning: {text}\n")
+
+    try:
+        return ckpt.restore_latest_intact(abstract_state, warn,
+                                          set_aside=os.path.join(out, "checkpoints.damaged"))
+    except CheckpointError as e:
+        build_parser().error(f"--resume {out}: {e}; start it over with --overwrite")
+
+
 def main(argv: list[str] | None = None) -> int:
     from mjx_assembly.distributed import maybe_initialize_distributed
 
     maybe_initialize_distributed()  # multi-host job (env vars present) only; before any backend use
     args, config, preset_name, out = resolve(argv)
     num_devices = _check_devices(args, config)
+    run_lock = _claim_run_dir(args, out)  # noqa: F841 - held (locked) until the process ends
 
     import jax
 
     from mjx_assembly.checkpointing import Checkpointer
     from mjx_assembly.logging_utils import MetricsWriter, Progress, summary
     from mjx_assembly.distributed import describe, make_mesh, make_sharded_train
-    from mjx_assembly.training import build_env, chunk_row, seed_key
+    from mjx_assembly.rundir import TermSignal
+    from mjx_assembly.training import build_env, chunk_row, nonfinite_report, seed_key
 
     os.makedirs(out, exist_ok=True)
     env = build_env(config)
@@ -247,7 +287,7 @@ def main(argv: list[str] | None = None) -> int:
 
     t_compile = time.time()
     if args.resume:
-        state, _, meta = ckpt.restore(dist.abstract_state(key))  # onto this mesh
+        state, _, meta = _restore_intact(ckpt, dist.abstract_state(key), out)  # onto this mesh
         state = dist.place(state)
         chunk, wall_offset = int(meta["chunk"]), float(meta["wall_time"])
         print(f"train.py: resuming {out} from chunk {chunk}", flush=True)
@@ -276,13 +316,16 @@ def main(argv: list[str] | None = None) -> int:
     progress = Progress(config.total_episodes, initial=min(done_episodes, config.total_episodes),
                         enabled=not args.no_progress)
     start = time.time()
+    term = TermSignal("train.py").install()
+    diverged = None
     try:
         def out_of_time() -> bool:
             return args.max_seconds is not None and time.time() - start >= args.max_seconds
 
-        while (done_episodes < config.total_episodes and not out_of_time()
+        while (done_episodes < config.total_episodes and not out_of_time() and not term.requested
                and (args.max_chunks is None or chunk < args.max_chunks)):
             t0 = time.time()
+            last_finite = state, row, chunk  # the chunk's input: no extra device memory held
             state, metrics = compiled(state)
             row = chunk_row(metrics, config.num_envs)  # blocks until the chunk is done
             dt = time.time() - t0
@@ -292,8 +335,13 @@ def main(argv: list[str] | None = None) -> int:
             writer.write(row)
             progress.update(row)
             done_episodes = episodes_done(row)
+            diverged = nonfinite_report(row)
+            if diverged:  # keep the last finite state for the final save below
+                state, row, chunk = last_finite
+                break
             ckpt.save(chunk, state, config_json, {"chunk": chunk, "wall_time": row["wall_time"]})
     finally:
+        term.uninstall()
         progress.close()
         if row is not None:
             ckpt.save(chunk, state, config_json, {"chunk": chunk, "wall_time": row["wall_time"]},
@@ -301,10 +349,20 @@ def main(argv: list[str] | None = None) -> int:
         ckpt.close()
         writer.close()
 
+    if diverged:
+        saved = f"step {chunk}" if chunk > 0 else "none"  # saved above, or the step resumed from
+        sys.stderr.write(f"train.py: error: {diverged}: stopped. Last finite checkpoint: {saved} in "
+                         f"{out}/checkpoints (lower the learning rates or check the env config "
+                         "before resuming)\n")
+        return 1
+
     from mjx_assembly.logging_utils import read_metrics
 
     print(f"train.py: {summary(read_metrics(out))}", flush=True)
     print(f"train.py: wrote {out}/config.json, {out}/metrics.jsonl, {out}/checkpoints/", flush=True)
+    if term.requested:
+        print(f"train.py: stopped by SIGTERM after chunk {chunk}; continue with: python train.py "
+              f"--out {out} --resume", flush=True)
     if preset_name == "cpu" and not args.resume:
         print("train.py: full paper run on a GPU: python train.py --preset paper "
               f"--algo {config.algo} --task {config.task} --out runs/{config.algo}_{config.task}",
