@@ -12,7 +12,9 @@ Examples:
     python eval.py --checkpoint runs/dmddpg_square --trials 100 --video rollout.gif
 
 Writes OUT/eval.json (every figure, with the env config and checkpoint it came from), OUT/eval.md
-(the tables in markdown) and OUT/trials.csv (one row per trial).
+(the tables in markdown) and OUT/trials.csv (one row per trial). OUT defaults to a new folder
+runs/eval/<checkpoint>_<date-time>; an OUT that already holds an evaluation is refused unless
+--overwrite is given.
 """
 
 from __future__ import annotations
@@ -61,8 +63,10 @@ def build_parser() -> OneLineParser:
     p.add_argument("--train-conditions", action="store_true",
                    help="keep the run's start pose noise and tilt/yaw randomization instead of the "
                         "paper's test conditions")
-    p.add_argument("--out", default=None, help="output directory (default: RUN_DIR/eval for one "
-                   "checkpoint, else eval_out)")
+    p.add_argument("--out", default=None, help="output directory (default: a new folder "
+                   "runs/eval/<checkpoint name(s) or expert>_<date-time>)")
+    p.add_argument("--overwrite", action="store_true",
+                   help="replace the evaluation already in --out (refused without this flag)")
     p.add_argument("--video", default=None, metavar="FILE.gif|FILE.mp4",
                    help="also render rollouts of the first policy, task and experiment")
     p.add_argument("--video-trials", type=int, default=2, help="rollouts in the video")
@@ -93,6 +97,12 @@ def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     _check_args(parser, args)
+    from mjx_assembly.evaluation import check_out_dir, default_out_dir
+
+    out_dir = args.out or default_out_dir(args.checkpoint, with_expert="expert" in args.policy)
+    problem = check_out_dir(out_dir, overwrite=args.overwrite)
+    if problem:
+        parser.error(f"--out {problem}")
 
     # Pick a GL backend before mujoco is imported (MUJOCO_GL is read at import time).
     if args.video:
@@ -119,8 +129,6 @@ def main(argv: list[str] | None = None) -> int:
         sys.stderr.write(f"eval.py: error: {e}\n")
         return 2
 
-    out_dir = args.out or (os.path.join(args.checkpoint[0], "eval") if len(args.checkpoint) == 1
-                           else "eval_out")
     results, trial_table, video_job = [], [], None
     t_start = time.time()
     from mjx_assembly import make_env
@@ -187,7 +195,8 @@ def _plan(args, ev, EnvConfig) -> list[dict]:
     loaded = []
     if "checkpoint" in args.policy:
         for run_dir in args.checkpoint:
-            run = ev.load_run(run_dir, step=args.step)
+            run = ev.load_run(run_dir, step=args.step,
+                              warn=lambda text: sys.stderr.write(f"eval.py: warning: {text}\n"))
             if args.seed_index is not None and not 0 <= args.seed_index < run.num_seeds:
                 raise ev.EvalError(f"checkpoint {run_dir!r}: --seed-index {args.seed_index} out of "
                                    f"range (run has {run.num_seeds} seed(s))")

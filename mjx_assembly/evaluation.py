@@ -14,7 +14,7 @@ vmaps it. ``obs_policy`` wraps a function of the observation alone (what a train
 Statistics per (policy, task, experiment), as in Table 4: time per assembly in simulated seconds
 (episode length x ΔT) over the successful trials, its standard deviation, and the success rate;
 besides those, the collision rate and how the failures ended (collision / left workspace / timeout /
-nan).
+nan / nan_action).
 """
 
 from __future__ import annotations
@@ -23,22 +23,27 @@ import dataclasses
 import json
 import math
 import os
+import sys
+import time
 from typing import Any, Callable
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 
+from mjx_assembly.checkpointing import CheckpointError
 from mjx_assembly.config import ConfigError, EnvConfig, experiment_config
 
 Policy = Callable[[Any], jax.Array]
 """``policy(state) -> action[6]`` for one unbatched env state (vmapped by the rollout)."""
 
-OUTCOMES = ("success", "collision", "out_of_workspace", "timeout", "nan")
+OUTCOMES = ("success", "collision", "out_of_workspace", "timeout", "nan", "nan_action")
 """How a trial ends; exactly one per trial. 'timeout' = step limit reached (env truncation or the
-rollout's own limit) without success or failure."""
+rollout's own limit) without success or failure. 'nan_action' = the policy gave a non-finite action
+at some step of a trial that did not succeed: the env zeroes such actions, so the trial would
+otherwise show as a timeout (or whatever the frozen arm ran into)."""
 
-FAILURE_REASONS = ("collision", "out_of_workspace", "timeout", "nan")
+FAILURE_REASONS = ("collision", "out_of_workspace", "timeout", "nan", "nan_action")
 
 PAPER_ALGO_NAMES = {"dmddpg": "DE-MADDPG", "maddpg": "MADDPG", "ddpg": "DDPG", "expert": "Expert"}
 """Row labels as the paper's tables print them (the paper calls DMDDPG 'DE-MADDPG' in Table 4/6)."""
@@ -159,6 +164,7 @@ def make_rollout(env, policy: Policy, max_steps: int, chunk_steps: int, record: 
             "final_lateral_error": zero,
             "final_orientation_error": zero,
             "final_depth": zero,
+            "nan_action_steps": jnp.zeros((), jnp.int32),
             "hole_x": state.info["hole_pos"][0],
             "hole_y": state.info["hole_pos"][1],
             "hole_z": state.info["hole_pos"][2],
@@ -192,6 +198,7 @@ def make_rollout(env, policy: Policy, max_steps: int, chunk_steps: int, record: 
         new["collision"] = rec["collision"] | (done & (m["collision"] > 0))
         new["out_of_workspace"] = rec["out_of_workspace"] | (done & (m["out_of_workspace"] > 0))
         new["nan"] = rec["nan"] | (done & (m["nan"] > 0))
+        new["nan_action_steps"] = rec["nan_action_steps"] + (live & (m["nan_action"] > 0)).astype(jnp.int32)
         # Env truncation (its own step limit) is a timeout; so is reaching the rollout's limit.
         truncated = done & (m["success"] + m["collision"] + m["out_of_workspace"] + m["nan"] == 0)
         hit_limit = live & ~done & (new["t"] >= max_steps)
@@ -245,6 +252,11 @@ def rollout(env, policy: Policy, keys: jax.Array, max_steps: int, chunk_steps: i
             break
     records = {k: np.asarray(v) for k, v in jax.device_get(carry[1]).items()}
     records.pop("active"), records.pop("t")
+    # A failed trial that saw a non-finite action failed because of it, whatever it ended in.
+    records["nan_action"] = (records["nan_action_steps"] > 0) & ~records["success"]
+    for o in OUTCOMES:
+        if o not in ("success", "nan_action"):
+            records[o] = records[o] & ~records["nan_action"]
     if not record:
         return records, None
     # scan stacks time first: [steps, trials, ...] -> [trials, steps, ...]
@@ -309,6 +321,7 @@ def summarize(records: dict[str, np.ndarray], control_dt: float) -> dict[str, An
         "out_of_workspace_rate": rate("out_of_workspace"),
         "timeout_rate": rate("timeout"),
         "nan_rate": rate("nan"),
+        "nan_action_rate": rate("nan_action"),
         "failures": {k: counts[k] for k in FAILURE_REASONS},
         "mean_episode_length_steps": float(records["length"].mean()) if n else None,
         "mean_return": float(records["return"].mean()) if n else None,
@@ -365,7 +378,8 @@ def table4(results: list[dict], experiment: int = 1) -> tuple[list[list[str]], l
 def failure_table(results: list[dict], experiment: int | None = None) -> tuple[list[str], list[list[str]]]:
     """What the paper's tables leave out: collision rate and how each failure ended."""
     header = ["Policy", "Task", "Experiment", "Trials", "Success rate%", "Collision rate%",
-              "Collision", "Left workspace", "Timeout", "NaN", "Mean return", "Max force rate (N/s)",
+              "Collision", "Left workspace", "Timeout", "NaN", "NaN action", "Mean return",
+              "Max force rate (N/s)",
               "Max torque rate (N·m/s)"]
     rows = []
     for r in results:
@@ -375,7 +389,8 @@ def failure_table(results: list[dict], experiment: int | None = None) -> tuple[l
         f = s["failures"]
         rows.append([r["label"], r["task"], str(r["experiment"]), str(s["trials"]), _pct(s["success_rate"]),
                      _pct(s["collision_rate"]), str(f["collision"]), str(f["out_of_workspace"]),
-                     str(f["timeout"]), str(f["nan"]), _fmt(s["mean_return"], ".2f"),
+                     str(f["timeout"]), str(f["nan"]), str(f.get("nan_action", 0)),
+                     _fmt(s["mean_return"], ".2f"),
                      _fmt(s["max_force_rate"], ".2f"), _fmt(s["max_torque_rate"], ".3f")])
     return header, rows
 
@@ -444,6 +459,8 @@ def trial_rows(result: dict, records: dict[str, np.ndarray], control_dt: float) 
                "steps": int(records["length"][i]),
                "time_s": round(float(records["length"][i]) * control_dt, 6),
                "return": float(records["return"][i])}
+        if "nan_action_steps" in records:
+            row["nan_action_steps"] = int(records["nan_action_steps"][i])
         if "seed" in records:
             row["seed"] = int(records["seed"][i])
         for k in ("hole_x", "hole_y", "hole_z", "hole_tilt_deg", "max_force_rate", "max_torque_rate",
@@ -473,6 +490,38 @@ def write_outputs(out_dir: str, results: list[dict], trial_table: list[dict], me
         writer.writeheader()
         writer.writerows(trial_table)
     return paths
+
+
+EVAL_FILES = ("eval.json", "eval.md", "trials.csv")
+
+
+def default_out_dir(run_dirs: list[str], with_expert: bool = False, root: str = "runs/eval") -> str:
+    """A folder for a new evaluation that does not exist yet: ``root/<names>_<date-time>``, the
+    names those of the run directories (and ``expert``), never one that already holds an eval."""
+    names = [os.path.basename(os.path.normpath(d)) for d in run_dirs] + (["expert"] if with_expert else [])
+    base = os.path.join(root, f"{'+'.join(names) or 'expert'}_{time.strftime('%Y%m%d-%H%M%S')}")
+    out, n = base, 1
+    while os.path.exists(out):  # two evaluations started within a second
+        n += 1
+        out = f"{base}_{n}"
+    return out
+
+
+def check_out_dir(out_dir: str, overwrite: bool = False) -> str | None:
+    """Why ``out_dir`` must not receive an evaluation (one line starting with its path), or None.
+    An earlier evaluation there is only replaced with ``overwrite``."""
+    if os.path.exists(out_dir) and not os.path.isdir(out_dir):
+        return f"{out_dir} is a file, not a directory"
+    found = [n for n in EVAL_FILES if os.path.exists(os.path.join(out_dir, n))]
+    if found and not overwrite:
+        return (f"{out_dir} already holds an evaluation ({', '.join(found)}): pass --overwrite to "
+                "replace it, or another --out")
+    probe = out_dir
+    while not os.path.exists(probe):
+        probe = os.path.dirname(probe) or "."
+    if not os.access(probe, os.W_OK):
+        return f"{out_dir} is not writable"
+    return None
 
 
 def report_markdown(results: list[dict], experiments: list[int], with_table6: bool = True) -> str:
@@ -588,14 +637,21 @@ def read_run_config(run_dir: str) -> dict:
     return data
 
 
-def load_run(run_dir: str, step: int | None = None, env=None) -> LoadedRun:
+def load_run(run_dir: str, step: int | None = None, env=None,
+             warn: Callable[[str], None] | None = None) -> LoadedRun:
     """Restore the actor of a train.py run (``run_dir/checkpoints``, orbax) for evaluation on CPU.
 
     Only the actor's online parameters are read (a partial restore), so a GPU run's replay buffer
     and env states never have to fit in memory here. They come back as numpy arrays, which does not
     depend on the device layout the run was saved from. Raises :class:`EvalError` (one line) for a
     missing or incompatible checkpoint.
+
+    The parameters are checked against the checksums saved with them and for NaN / inf. Without
+    ``step``, a latest step that fails is reported through ``warn`` (one line) and the newest one
+    that passes is used. A ``step`` asked for by number must be intact, but may hold non-finite
+    parameters (with a warning): evaluating it shows what such an actor does (``nan_action``).
     """
+    warn = warn or (lambda text: print(f"warning: {text}", file=sys.stderr))
     data = read_run_config(run_dir)
     try:
         from mjx_assembly.algorithms import layout_for_env, make_model
@@ -621,27 +677,30 @@ def load_run(run_dir: str, step: int | None = None, env=None) -> LoadedRun:
         steps = list(manager.all_steps())
         if not steps:
             raise EvalError(f"checkpoint {run_dir!r}: checkpoints/ holds no checkpoint")
-        if step is None:
-            step = max(steps)
-        elif step not in steps:
+        if step is not None and step not in steps:
             raise EvalError(f"checkpoint {run_dir!r}: no step {step} (has {sorted(steps)})")
         abstract = jax.eval_shape(model.init, jax.random.PRNGKey(0)).actor.params
         if num_seeds > 1:
             abstract = jax.tree.map(lambda x: jax.ShapeDtypeStruct((num_seeds,) + x.shape, x.dtype),
                                     abstract)
-        item = {"actor": {"params": abstract}}
-        restore_args = jax.tree.map(lambda _: ocp.RestoreArgs(restore_type=np.ndarray), item)
-        try:
-            out = manager.restore(step, args=ocp.args.Composite(state=ocp.args.PyTreeRestore(
-                item=item, restore_args=restore_args, partial_restore=True)))
-        except EvalError:
-            raise
-        except Exception as e:  # orbax raises many kinds; all mean "not this policy"
-            raise EvalError(f"checkpoint {run_dir!r} step {step}: cannot restore the actor "
-                            f"({_one_line(e)})") from None
+        candidates = [step] if step is not None else sorted(steps, reverse=True)
+        for i, s in enumerate(candidates):
+            try:
+                params = _restore_actor(manager, ckpt_dir, s, abstract, allow_nonfinite=step is not None,
+                                        warn=warn)
+                step = s
+                break
+            except CheckpointError as e:
+                if step is not None:
+                    raise EvalError(f"checkpoint {run_dir!r}: {e}") from None
+                later = (f"using step {candidates[i + 1]} instead" if i + 1 < len(candidates)
+                         else "no older step")
+                warn(f"checkpoint {run_dir!r}: {e}; {later}")
+        else:
+            raise EvalError(f"checkpoint {run_dir!r}: no intact checkpoint (steps "
+                            f"{', '.join(map(str, candidates))} all failed)")
     finally:
         manager.close()
-    params = out["state"]["actor"]["params"]
     # Orbax restores a partial tree without checking shapes against the target: check here, so a
     # checkpoint of another observation layout fails clearly instead of inside the first matmul.
     want = [tuple(x.shape) for x in jax.tree.leaves(abstract)]
@@ -652,6 +711,37 @@ def load_run(run_dir: str, step: int | None = None, env=None) -> LoadedRun:
                         f"(saved {diff[0]} vs expected {diff[1]}; was config.json edited?)")
     return LoadedRun(run_dir=run_dir, label=run_label(data, run_dir), train_config=train_config,
                      step=int(step), actor_params=params, num_seeds=num_seeds, model=model)
+
+
+def _restore_actor(manager, ckpt_dir: str, step: int, abstract, allow_nonfinite: bool,
+                   warn: Callable[[str], None]):
+    """The actor parameters of one step (numpy), checked: :class:`CheckpointError` if it fails."""
+    import orbax.checkpoint as ocp
+
+    from mjx_assembly.checkpointing import quiet_closed_loop_callbacks, verify
+
+    item = {"actor": {"params": abstract}}
+    restore_args = jax.tree.map(lambda _: ocp.RestoreArgs(restore_type=np.ndarray), item)
+    # A policy exported before checksums existed, or one of the shipped ones, has no meta item.
+    with_meta = os.path.isdir(os.path.join(ckpt_dir, str(step), "meta"))
+    items = {"state": ocp.args.PyTreeRestore(item=item, restore_args=restore_args, partial_restore=True)}
+    if with_meta:
+        items["meta"] = ocp.args.JsonRestore()
+    quiet_closed_loop_callbacks()
+    try:
+        out = manager.restore(step, args=ocp.args.Composite(**items))
+    except Exception as e:  # orbax raises many kinds; all mean "not this policy"
+        raise CheckpointError(f"step {step}: cannot restore the actor ({_one_line(e)})") from None
+    meta = out["meta"] if with_meta else {}
+    if not isinstance(meta, dict):
+        raise CheckpointError(f"step {step}: unreadable meta record")
+    try:
+        verify(step, out["state"], meta, finite_prefixes=("actor/",))
+    except CheckpointError as e:
+        if not (allow_nonfinite and "non-finite" in str(e)):
+            raise
+        warn(f"{e}: evaluating it as asked (its non-finite actions count as nan_action)")
+    return out["state"]["actor"]["params"]
 
 
 def expert_policy(env) -> Policy:

@@ -38,7 +38,8 @@ def _expert_eval(experiment, task="square", backend="kinematic", trials=3, **kw)
 def test_expert_success_rate_reproduced_kinematic(experiment, task):
     env, records, s = _expert_eval(experiment, task)
     assert s["trials"] == 3 and s["success_rate"] == 1.0
-    assert s["failures"] == {"collision": 0, "out_of_workspace": 0, "timeout": 0, "nan": 0}
+    assert s["failures"] == {"collision": 0, "out_of_workspace": 0, "timeout": 0, "nan": 0,
+                             "nan_action": 0}
     # The expert's episodes take 64-93 steps: 6.4-9.3 s of simulated time at ΔT = 0.1 s.
     assert 6.0 <= s["time_per_assembly_s"] <= 9.5
     assert s["time_std_s"] >= 0.0
