@@ -274,7 +274,7 @@ def main(argv: list[str] | None = None) -> int:
     from mjx_assembly.checkpointing import Checkpointer
     from mjx_assembly.logging_utils import MetricsWriter, Progress, summary
     from mjx_assembly.distributed import describe, make_mesh, make_sharded_train
-    from mjx_assembly.rundir import TermSignal
+    from mjx_assembly.rundir import TermSignal, write_json
     from mjx_assembly.training import build_env, chunk_row, nonfinite_report, seed_key
 
     os.makedirs(out, exist_ok=True)
@@ -294,8 +294,7 @@ def main(argv: list[str] | None = None) -> int:
     else:
         state = init(key)
         chunk, wall_offset = 0, 0.0
-    with open(os.path.join(out, "config.json"), "w") as f:
-        json.dump(config_json, f, indent=2)
+    write_json(os.path.join(out, "config.json"), config_json)
     compiled = run_chunk.lower(state).compile()
     compile_s = time.time() - t_compile
     print(f"train.py: {config.algo} on {config.task} ({config.backend}), preset {preset_name}, "

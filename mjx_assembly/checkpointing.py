@@ -94,18 +94,20 @@ class Checkpointer:
         if not steps:
             raise CheckpointError("no checkpoint yet (the run stopped before its first save)")
         failed = []
-        for i, step in enumerate(steps):
+        for step in steps:
             try:
                 out = self.restore(abstract_state, step)
             except CheckpointError as e:
-                failed.append(step)
-                later = f"using step {steps[i + 1]} instead" if i + 1 < len(steps) else "no older step"
-                warn(f"{e}; {later}")
+                failed.append((step, str(e)))
                 continue
             if failed and set_aside:
-                self._set_aside(failed, set_aside)
-                warn(f"moved the failed step(s) {', '.join(map(str, failed))} to {set_aside}")
+                self._set_aside([s for s, _ in failed], set_aside)
+            for _, reason in failed:
+                warn(f"{reason}; using step {step} instead"
+                     + (f" (the failed step is kept in {set_aside})" if set_aside else ""))
             return out
+        for _, reason in failed:
+            warn(reason)
         raise CheckpointError(f"no intact checkpoint (steps {', '.join(map(str, steps))} all failed)")
 
     def _set_aside(self, steps: list[int], where: str) -> None:

@@ -53,7 +53,9 @@ class MetricsWriter:
         if not os.path.exists(self.path):
             return
         with open(self.path) as f:
-            rows = [line for line in f if line.strip() and json.loads(line)["chunk"] <= last_chunk]
+            # A last line without its newline is a row cut short by a kill: drop it with the rest.
+            rows = [line for line in f if line.endswith("\n") and line.strip()
+                    and json.loads(line)["chunk"] <= last_chunk]
         with open(self.path, "w") as f:
             f.writelines(rows)
 

@@ -90,6 +90,16 @@ def claim(directory: str, resume: bool, overwrite: bool = False) -> RunDirLock:
     return lock
 
 
+def write_json(path: str, data: dict) -> None:
+    """Write ``path`` whole or not at all (a kill mid-write leaves the previous file in place)."""
+    tmp = f"{path}.tmp{os.getpid()}"
+    with open(tmp, "w") as f:
+        json.dump(data, f, indent=2)
+        f.flush()
+        os.fsync(f.fileno())
+    os.replace(tmp, path)
+
+
 def read_stored_config(directory: str) -> dict:
     """``directory/config.json`` of a train.py run (``{"preset", "config"}``), or
     :class:`RunDirError` naming what is wrong with it."""

@@ -548,7 +548,8 @@ def make_train(config: TrainConfig, env, sample_fn: Callable = replay.sample
                for k, v in _group_sums(prefix, mask * done, m).items()},
             **{k: jnp.mean(v) for k, v in m.items() if k.startswith("reward/")},
             **{k: v * learning for k, v in losses.items()},
-            "nan_action_steps": jnp.sum(m["nan_action"]),
+            # What the env flags as nan_action (and zeroes), counted here for any env.
+            "nan_action_steps": jnp.sum(~jnp.all(jnp.isfinite(action), axis=-1)).astype(jnp.float32),
             "nonfinite_loss_steps": learning * jnp.any(jnp.stack(
                 [~jnp.isfinite(v) for v in losses.values()])).astype(jnp.float32),
         }
