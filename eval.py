@@ -97,12 +97,6 @@ def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     _check_args(parser, args)
-    from mjx_assembly.evaluation import check_out_dir, default_out_dir
-
-    out_dir = args.out or default_out_dir(args.checkpoint, with_expert="expert" in args.policy)
-    problem = check_out_dir(out_dir, overwrite=args.overwrite)
-    if problem:
-        parser.error(f"--out {problem}")
 
     # Pick a GL backend before mujoco is imported (MUJOCO_GL is read at import time).
     if args.video:
@@ -115,6 +109,12 @@ def main(argv: list[str] | None = None) -> int:
 
     from mjx_assembly import evaluation as ev
     from mjx_assembly.config import ConfigError, EnvConfig
+
+    # Checked before anything is loaded or compiled; never into an earlier evaluation.
+    out_dir = args.out or ev.default_out_dir(args.checkpoint, with_expert="expert" in args.policy)
+    problem = ev.check_out_dir(out_dir, overwrite=args.overwrite)
+    if problem:
+        parser.error(f"--out {problem}")
 
     experiments = [1, 2, 3, 4] if args.experiment == "all" else [int(args.experiment or 1)]
     try:

@@ -340,13 +340,13 @@ def main(argv: list[str] | None = None) -> int:
                 break
             ckpt.save(chunk, state, config_json, {"chunk": chunk, "wall_time": row["wall_time"]})
     finally:
-        term.uninstall()
         progress.close()
         if row is not None:
             ckpt.save(chunk, state, config_json, {"chunk": chunk, "wall_time": row["wall_time"]},
                       force=True)
         ckpt.close()
         writer.close()
+        term.uninstall()  # after the save: a SIGTERM during it must not kill it half-way
 
     if diverged:
         saved = f"step {chunk}" if chunk > 0 else "none"  # saved above, or the step resumed from

@@ -151,6 +151,7 @@ class TermSignal:
         if self._previous is not None:
             signal.signal(signal.SIGTERM, self._previous)
             signal.set_wakeup_fd(self._previous_wakeup)
+            os.close(self._fds[1])  # the watcher reads end-of-file and ends
             self._previous = None
 
     def _say(self, text: str) -> None:
@@ -161,8 +162,9 @@ class TermSignal:
             try:
                 data = os.read(read_fd, 64)
             except OSError:
-                return
+                data = b""
             if not data:
+                os.close(read_fd)
                 return
             for signum in data:  # the wakeup pipe carries every handled signal's number
                 if signum != signal.SIGTERM:
