@@ -351,8 +351,8 @@ def main(argv: list[str] | None = None) -> int:
     if diverged:
         saved = f"step {chunk}" if chunk > 0 else "none"  # saved above, or the step resumed from
         sys.stderr.write(f"train.py: error: {diverged}: stopped. Last finite checkpoint: {saved} in "
-                         f"{out}/checkpoints (lower the learning rates or check the env config "
-                         "before resuming)\n")
+                         f"{out}/checkpoints (--resume would repeat the same computation: start a new "
+                         "run with lower learning rates or other settings)\n")
         return 1
 
     from mjx_assembly.logging_utils import read_metrics

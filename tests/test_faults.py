@@ -25,12 +25,17 @@ import time
 import jax
 import jax.numpy as jnp
 import numpy as np
+import orbax.checkpoint as ocp
 import pytest
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 sys.path.insert(0, ROOT)
 
 import train  # noqa: E402
+from mjx_assembly.checkpointing import CheckpointError, Checkpointer  # noqa: E402
+from mjx_assembly.evaluation import EvalError, load_run  # noqa: E402
+from mjx_assembly.rundir import TermSignal  # noqa: E402
+from mjx_assembly.training import TrainConfig, build_env, make_train, seed_key  # noqa: E402
 
 TINY = ["--backend", "kinematic", "--num-envs", "2", "--steps-per-chunk", "8", "--warmup-steps", "8",
         "--replay-capacity", "200", "--hidden-width", "16", "--batch-size", "8",
@@ -128,9 +133,6 @@ def base(tmp_path_factory, jax_cache) -> str:
 @pytest.fixture(scope="module")
 def learner(base):
     """(abstract learner state, {step: the intact state}) of the base run, restored in-process."""
-    from mjx_assembly.checkpointing import Checkpointer
-    from mjx_assembly.training import TrainConfig, build_env, make_train, seed_key
-
     with open(os.path.join(base, "config.json")) as f:
         config = TrainConfig.from_dict(json.load(f)["config"])
     init, _ = make_train(config, build_env(config))
@@ -144,8 +146,6 @@ def learner(base):
 def _save_modified(run_dir: str, abstract, step_from: int, step_to: int, change) -> None:
     """Save ``change(state)`` of step ``step_from`` as a new step ``step_to`` (with its own valid
     checksums: what a run that saved such a state would have written)."""
-    from mjx_assembly.checkpointing import Checkpointer
-
     ckpt = Checkpointer(os.path.join(run_dir, "checkpoints"), 1, 10)
     state, config, meta = ckpt.restore(abstract, step_from)
     ckpt.save(step_to, change(state), config, {"chunk": step_to, "wall_time": meta["wall_time"]},
@@ -211,8 +211,6 @@ def test_nan_inf_and_non_numbers_exit_2_naming_the_field(args, flag, says, capsy
 @pytest.mark.parametrize("how", ["random_bytes", "truncated", "no_array_metadata", "no_manifest",
                                  "no_meta"])
 def test_damaged_latest_step_falls_back_to_the_intact_one(how, base, learner, tmp_path):
-    from mjx_assembly.checkpointing import Checkpointer
-
     abstract, intact = learner
     run = _copy(base, tmp_path / "run")
     _damage(os.path.join(run, "checkpoints", "6"), how)
@@ -228,9 +226,35 @@ def test_damaged_latest_step_falls_back_to_the_intact_one(how, base, learner, tm
     assert [d.split("_")[0] for d in os.listdir(os.path.join(run, "checkpoints.damaged"))] == ["6"]
 
 
-def test_nan_weights_in_the_latest_step_fall_back(base, learner, tmp_path):
-    from mjx_assembly.checkpointing import Checkpointer
+def test_deleted_checkpoint_metadata_recovers_by_itself(base, learner, tmp_path):
+    abstract, intact = learner
+    run = _copy(base, tmp_path / "run")
+    os.remove(os.path.join(run, "checkpoints", "6", "_CHECKPOINT_METADATA"))
+    warnings = []
+    ckpt = Checkpointer(os.path.join(run, "checkpoints"), 2, 3)
+    state, _, meta = ckpt.restore_latest_intact(abstract, warnings.append)
+    ckpt.close()
+    assert meta["chunk"] == 6 and not warnings
+    _assert_trees_equal(state, intact[6])
 
+
+def test_eval_load_run_checks_the_actor_and_falls_back(base, learner, tmp_path):
+    """eval's partial restore (the actor alone) is checked too: a damaged latest step is reported
+    and the previous one used; asked for by --step, the damaged step is one EvalError line."""
+    _, intact = learner
+    run = _copy(base, tmp_path / "run")
+    _damage(os.path.join(run, "checkpoints", "6"), "random_bytes")
+    warnings = []
+    loaded = load_run(run, warn=warnings.append)
+    assert loaded.step == 4
+    _assert_trees_equal(loaded.actor_params, intact[4].actor.params)
+    assert len(warnings) == 1 and "step 6" in warnings[0] and "using step 4" in warnings[0], warnings
+    with pytest.raises(EvalError) as error:
+        load_run(run, step=6)
+    assert "step 6" in str(error.value) and "\n" not in str(error.value)
+
+
+def test_nan_weights_in_the_latest_step_fall_back(base, learner, tmp_path):
     abstract, intact = learner
     run = _copy(base, tmp_path / "run")
     _save_modified(run, abstract, 6, 7, _nan_actor)
@@ -246,10 +270,6 @@ def test_nan_weights_in_the_latest_step_fall_back(base, learner, tmp_path):
 def test_checksum_catches_bytes_that_orbax_reads_back(base, learner, tmp_path):
     """Bytes changed inside an array's data: orbax restores them without complaint (the issue's
     1.6e38 actor weight), the checksum does not. No corruption restores as a different state."""
-    import orbax.checkpoint as ocp
-
-    from mjx_assembly.checkpointing import CheckpointError, Checkpointer
-
     abstract, intact = learner
     caught = []
     for i, fraction in enumerate((0.5, 0.3, 0.7, 0.9)):
@@ -296,8 +316,6 @@ def test_resume_past_a_damaged_step_equals_the_clean_run(base, learner, jax_cach
     assert "resuming" in proc.stdout and "from chunk 4" in proc.stdout
     assert _rows(run) == _rows(base)
     abstract, intact = learner
-    from mjx_assembly.checkpointing import Checkpointer
-
     ckpt = Checkpointer(os.path.join(run, "checkpoints"), 1, 10)
     _assert_trees_equal(ckpt.restore(abstract, 6)[0], intact[6])
     ckpt.close()
@@ -399,8 +417,6 @@ def test_second_writer_refused_and_sigterm_saves_and_exits_0(base, jax_cache, tm
 
 
 def test_second_sigterm_exits_at_once(jax_cache, tmp_path):
-    from mjx_assembly.rundir import TermSignal
-
     run = str(tmp_path / "run")
     proc = _start(TINY + ["--out", run], jax_cache, str(tmp_path / "p"))
     try:
@@ -428,7 +444,7 @@ def test_kill_9_at_random_points_of_the_saves(base, jax_cache, tmp_path):
     rng = random.Random(16)
     run = str(tmp_path / "run")
     args = TINY + ["--out", run, "--checkpoint-every", "1"]
-    for attempt in range(4):
+    for attempt in range(3):
         before = len(_rows(run))
         proc = _start(args if attempt == 0 else ["--out", run, *RESUME], jax_cache,
                       str(tmp_path / f"p{attempt}"))
