@@ -137,7 +137,10 @@ class TermSignal:
         return self._event.is_set()
 
     def install(self) -> "TermSignal":
-        """Take over SIGTERM (main thread only); ``uninstall`` gives it back."""
+        """Take over SIGTERM; ``uninstall`` gives it back. Off the main thread (where Python allows
+        no signal handlers) SIGTERM keeps its default action."""
+        if threading.current_thread() is not threading.main_thread():
+            return self
         read_fd, write_fd = os.pipe()
         os.set_blocking(write_fd, False)
         self._fds = (read_fd, write_fd)
