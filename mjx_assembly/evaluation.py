@@ -379,8 +379,7 @@ def failure_table(results: list[dict], experiment: int | None = None) -> tuple[l
     """What the paper's tables leave out: collision rate and how each failure ended."""
     header = ["Policy", "Task", "Experiment", "Trials", "Success rate%", "Collision rate%",
               "Collision", "Left workspace", "Timeout", "NaN", "NaN action", "Mean return",
-              "Max force rate (N/s)",
-              "Max torque rate (N·m/s)"]
+              "Max force rate (N/s)", "Max torque rate (N·m/s)"]
     rows = []
     for r in results:
         if experiment is not None and r["experiment"] != experiment:
