@@ -4,7 +4,10 @@ One ``metrics.jsonl`` row per chunk. Keys always present: ``chunk, episodes, env
 env_steps_per_sec, mean_episode_return, cumulative_average_return, success_rate, collision_rate,
 out_of_workspace_rate, episode_length, reward/<term>..., loss/critic_global, loss/critic_local,
 loss/actor, q/mean``. With several seeds every learner value is a list with one entry per seed.
-Values with nothing to average (no episode ended in the chunk, no update yet) are ``null``.
+Values with nothing to average (no episode ended in the chunk, no update yet) are ``null``; what
+went non-finite is counted instead: ``nan_action_steps`` (env steps whose action was NaN / inf, zeroed
+by the env), ``nonfinite_loss_steps`` (vector steps with a non-finite loss) and ``nonfinite_params``
+(1 if a network parameter is NaN / inf after the chunk; train.py then stops).
 """
 
 from __future__ import annotations
