@@ -130,7 +130,7 @@ class TermSignal:
     def __init__(self, prog: str):
         self.prog = prog
         self._event = threading.Event()
-        self._previous = None
+        self._installed = False
 
     @property
     def requested(self) -> bool:
@@ -146,16 +146,18 @@ class TermSignal:
         self._fds = (read_fd, write_fd)
         self._previous_wakeup = signal.set_wakeup_fd(write_fd, warn_on_full_buffer=False)
         self._previous = signal.signal(signal.SIGTERM, lambda signum, frame: None)
+        self._installed = True
         threading.Thread(target=self._watch, args=(read_fd,), daemon=True,
                          name="sigterm-watch").start()
         return self
 
     def uninstall(self) -> None:
-        if self._previous is not None:
-            signal.signal(signal.SIGTERM, self._previous)
+        if self._installed:
+            # None: the previous handler was not set from Python, i.e. the default action.
+            signal.signal(signal.SIGTERM, self._previous if self._previous is not None else signal.SIG_DFL)
             signal.set_wakeup_fd(self._previous_wakeup)
             os.close(self._fds[1])  # the watcher reads end-of-file and ends
-            self._previous = None
+            self._installed = False
 
     def _say(self, text: str) -> None:
         os.write(2, f"{self.prog}: {text}\n".encode())
