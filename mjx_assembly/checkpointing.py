@@ -205,12 +205,13 @@ def verify(step: int, tree: Any, meta: dict, finite_prefixes: tuple[str, ...] = 
 
 
 def quiet_closed_loop_callbacks() -> None:
-    """Drop the "Event loop is closed" reports of reads that finish after a failed restore.
+    """Drop the reports of reads left behind by a failed restore.
 
     When one array of a damaged step fails, orbax closes its event loop while TensorStore still
-    completes the other reads; each completion reports an unraisable RuntimeError with a traceback
-    (hundreds of them), burying the one line that says which step failed. Other unraisable
-    exceptions go to the previous hook. Idempotent.
+    completes the other reads, and abandons their coroutines; each completion and each collected
+    coroutine reports an unraisable exception with a traceback (hundreds of them), burying the one
+    line that says which step failed. Other unraisable exceptions go to the previous hook.
+    Idempotent.
     """
     previous = sys.unraisablehook
     if getattr(previous, "_drops_closed_loop", False):
@@ -219,6 +220,9 @@ def quiet_closed_loop_callbacks() -> None:
     def hook(unraisable) -> None:
         value = unraisable.exc_value
         if isinstance(value, RuntimeError) and str(value) == "Event loop is closed":
+            return
+        code = getattr(unraisable.object, "cr_code", None)  # orbax's abandoned read coroutines
+        if code is not None and f"{os.sep}orbax{os.sep}" in code.co_filename:
             return
         previous(unraisable)
 

@@ -37,6 +37,10 @@ from mjx_assembly.evaluation import EvalError, load_run  # noqa: E402
 from mjx_assembly.rundir import TermSignal  # noqa: E402
 from mjx_assembly.training import TrainConfig, build_env, make_train, seed_key  # noqa: E402
 
+# In-process restores of damaged steps leave orbax read coroutines behind; pytest reports them
+# (its own hook replaces the one checkpointing installs for the CLI, whose stderr is checked here).
+pytestmark = pytest.mark.filterwarnings("ignore::pytest.PytestUnraisableExceptionWarning")
+
 TINY = ["--backend", "kinematic", "--num-envs", "2", "--steps-per-chunk", "8", "--warmup-steps", "8",
         "--replay-capacity", "200", "--hidden-width", "16", "--batch-size", "8",
         "--updates-per-step", "1", "--total-episodes", "100000", "--checkpoint-every", "2",
@@ -310,9 +314,8 @@ def test_resume_past_a_damaged_step_equals_the_clean_run(base, learner, jax_cach
     _damage(os.path.join(run, "checkpoints", "6"), "random_bytes")
     proc = _train(["--out", run, "--max-chunks", "6", *RESUME], jax_cache)
     assert proc.returncode == 0, proc.stderr[-3000:]
-    warnings = _lines(proc.stderr, "warning")
+    warnings = _lines(proc.stderr)  # all of stderr: no traceback of the reads the failure left behind
     assert len(warnings) == 1 and "step 6" in warnings[0] and "using step 4" in warnings[0], proc.stderr
-    assert not _lines(proc.stderr, "Traceback")
     assert "resuming" in proc.stdout and "from chunk 4" in proc.stdout
     assert _rows(run) == _rows(base)
     abstract, intact = learner
