@@ -25,7 +25,7 @@ import numpy as np
 
 from mjx_assembly import replay
 from mjx_assembly.algorithms import ALGORITHMS, Nets, layout_for_env, make_model
-from mjx_assembly.config import BACKENDS, TASKS, ConfigError, EnvConfig, experiment_config
+from mjx_assembly.config import BACKENDS, TASKS, ConfigError, EnvConfig, check_numbers, experiment_config
 from mjx_assembly.types import Counters, LearnerState, Transition
 
 PRESETS_DOC = {
@@ -279,6 +279,7 @@ class TrainConfig:
         def fail(msg: str) -> None:
             raise ConfigError(msg)
 
+        check_numbers(self)
         if self.algo not in ALGORITHMS:
             fail(f"algo must be one of {tuple(ALGORITHMS)}, got {self.algo!r}")
         if self.task not in TASKS:
@@ -645,6 +646,10 @@ def make_train(config: TrainConfig, env, sample_fn: Callable = replay.sample
                if curriculum else {}),
             **{k: jnp.mean(v) for k, v in m.items() if k.startswith("reward/")},
             **{k: v * learning for k, v in losses.items()},
+            # What the env flags as nan_action (and zeroes), counted here for any env.
+            "nan_action_steps": jnp.sum(~jnp.all(jnp.isfinite(action), axis=-1)).astype(jnp.float32),
+            "nonfinite_loss_steps": learning * jnp.any(jnp.stack(
+                [~jnp.isfinite(v) for v in losses.values()])).astype(jnp.float32),
         }
         c = ls.counters
         counters = Counters(vector_steps=c.vector_steps + 1,
@@ -687,6 +692,12 @@ def make_train(config: TrainConfig, env, sample_fn: Callable = replay.sample
                 out[k] = v / config.steps_per_chunk
         for k in loss_keys:
             out[k] = jnp.where(total["learning"] > 0, total[k] / learning_steps, jnp.nan)
+        # Counts rather than NaN values: a null loss in metrics.jsonl also means "no update yet".
+        out["nan_action_steps"] = total["nan_action_steps"]
+        out["nonfinite_loss_steps"] = total["nonfinite_loss_steps"]
+        out["nonfinite_params"] = jnp.logical_not(jnp.all(jnp.stack([
+            jnp.all(jnp.isfinite(x)) for x in jax.tree.leaves((ls.actor, ls.global_critic, ls.local_critic))
+            if jnp.issubdtype(x.dtype, jnp.inexact)]))).astype(jnp.int32)
         if curriculum:
             ls, out = _curriculum_update(ls, total, out)
         return ls, out
@@ -734,6 +745,26 @@ def exploration_scales(config: TrainConfig) -> np.ndarray:
     if config.exploration_noise_min > 0 and last - first > 1:
         scales[first:last] = np.geomspace(config.exploration_noise_min, config.exploration_noise, last - first)
     return scales
+
+
+def nonfinite_report(row: dict) -> str | None:
+    """What went non-finite in a chunk's row (``chunk_row``), or None: the learner diverged."""
+
+    def seeds(key: str) -> list[int]:
+        value = row.get(key) or 0
+        values = value if isinstance(value, list) else [value]
+        return [i for i, v in enumerate(values) if v]
+
+    parts = []
+    if seeds("nonfinite_loss_steps"):
+        parts.append("losses")
+    if seeds("nonfinite_params"):
+        parts.append("network parameters")
+    if not parts:
+        return None
+    bad = sorted(set(seeds("nonfinite_loss_steps")) | set(seeds("nonfinite_params")))
+    where = f" (seed {', '.join(map(str, bad))})" if isinstance(row.get("nonfinite_params"), list) else ""
+    return f"non-finite {' and '.join(parts)} in chunk {row['chunk']}{where}"
 
 
 def chunk_row(metrics: dict, num_envs: int) -> dict:
