@@ -541,7 +541,8 @@ def make_train(config: TrainConfig, env, sample_fn: Callable = replay.sample
     # Env groups with their own chunk metrics (learner_*, greedy_*) beside the all-env ones.
     env_groups = {"learner": learner_env, **({"greedy": greedy_env} if config.num_greedy_envs else {})}
     noise_scale = jnp.asarray(exploration_scales(config), jnp.float32)[:, None]
-    curriculum = bool(env.config.start_curriculum)
+    # Envs without a config (test doubles) have no start-state curriculum.
+    curriculum = bool(getattr(getattr(env, "config", None), "start_curriculum", False))
     if config.uses_expert:
         from mjx_assembly.expert import make_expert  # needs the real env (servo targets, hole pose)
 
