@@ -45,7 +45,7 @@ import jax.numpy as jnp
 import numpy as np
 import optax
 
-from mjx_assembly.networks import Actor, Critic
+from mjx_assembly.networks import Actor, Critic, actor_logits
 from mjx_assembly.types import AgentLayout, Batch, NetState, Params
 
 if TYPE_CHECKING:
@@ -183,6 +183,8 @@ def make_model(config: "TrainConfig", layout: AgentLayout, obs_size: int, action
             nets.append(NetState({}, {}, ()))
         return Nets(*nets)
 
+    logits_apply = jax.vmap(actor_logits, in_axes=(0, -2), out_axes=-2)
+
     def policy(actor_params: Params, obs: jax.Array) -> jax.Array:
         return joint_action(layout, actor_apply(actor_params, agent_obs(layout, obs)), action_size)
 
@@ -237,6 +239,14 @@ def make_model(config: "TrainConfig", layout: AgentLayout, obs_size: int, action
             scale = jax.lax.stop_gradient(jnp.abs(g_term) + config.local_critic_weight * jnp.abs(l_term))
             rl = rl / jnp.maximum(scale, 1e-3)
         loss = rl
+        if config.saturation_penalty > 0:
+            # Only logits beyond ±1.5 (|a| > 0.905) pay: moderate actions stay free, saturated ones
+            # are pulled back even where the tanh passes no gradient.
+            logits = logits_apply(actor_params, agent_obs(layout, batch.obs))
+            excess = jnp.maximum(jnp.abs(logits) - 1.5, 0.0)
+            saturation = jnp.mean(jnp.sum(excess ** 2, axis=(-2, -1)))
+            loss = loss + config.saturation_penalty * saturation
+            metrics["loss/saturation_penalty"] = saturation
         if config.action_penalty > 0:
             penalty = jnp.mean(jnp.sum(policy(actor_params, batch.obs) ** 2, axis=-1))
             loss = loss + config.action_penalty * penalty

@@ -53,3 +53,20 @@ class Critic(nn.Module):
     def __call__(self, obs: jax.Array, action: jax.Array) -> jax.Array:
         x = jnp.concatenate([obs, action], axis=-1)
         return MLP((self.hidden_width, self.hidden_width, 1))(x)[..., 0]
+
+
+def actor_logits(params, obs: jax.Array) -> jax.Array:
+    """The actor's output before its tanh, from ``Actor`` parameters (one agent's).
+
+    A saturated tanh passes no gradient back, so a penalty on the action itself cannot pull a
+    saturated actor back; one on these logits can. Computed from the parameter tree rather than a
+    second module method, so the parameter names (and every shipped checkpoint) stay as they are.
+    """
+    layers = params["params"]["MLP_0"]
+    x = obs
+    for i in range(len(layers)):
+        dense = layers[f"dense_{i}"]
+        x = x @ dense["kernel"] + dense["bias"]
+        if i < len(layers) - 1:
+            x = jax.nn.relu(x)
+    return x

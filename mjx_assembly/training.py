@@ -160,6 +160,11 @@ class TrainConfig:
     """Weight of mean ||π(o)||² in the actor loss (0: paper). Keeps the tanh actor out of
     saturation where the critic's extrapolation points past ±1."""
 
+    saturation_penalty: float = 0.0
+    """Weight of mean Σ max(|z| − 1.5, 0)² in the actor loss, z the actor's logits before its tanh
+    (0: off). Unlike ``action_penalty`` it leaves actions up to ±0.9 free, so it does not slow the
+    approach, and it still pulls back an actor whose tanh has saturated."""
+
     max_grad_norm: float = 0.0
     """Clip gradients to this global norm; 0 disables (paper)."""
 
@@ -306,7 +311,7 @@ class TrainConfig:
         if not (math.isfinite(self.reward_scale) and self.reward_scale > 0):
             fail(f"reward_scale must be a finite number > 0, got {self.reward_scale}")
         for name in ("max_grad_norm", "exploration_noise", "target_noise", "target_noise_clip",
-                     "local_critic_weight", "action_penalty"):
+                     "local_critic_weight", "action_penalty", "saturation_penalty"):
             if getattr(self, name) < 0:
                 fail(f"{name} must be >= 0, got {getattr(self, name)}")
         if not 0.0 <= self.exploration_noise_min <= self.exploration_noise:
@@ -610,6 +615,8 @@ def make_train(config: TrainConfig, env, sample_fn: Callable = replay.sample
         loss_keys += ("loss/bc", "bc/weight", "bc/q_filter_kept")
     if config.action_penalty > 0:
         loss_keys += ("loss/action_penalty",)
+    if config.saturation_penalty > 0:
+        loss_keys += ("loss/saturation_penalty",)
 
     def step(ls: LearnerState, _):
         key, k_act, k_upd = jax.random.split(ls.key, 3)

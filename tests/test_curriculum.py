@@ -168,3 +168,12 @@ def test_fine_rotation_step_near_the_hole_only(env, reset_at):
     np.testing.assert_allclose(far, [0.01, 0.01, 0.01] + [math.radians(2.0)] * 3, rtol=1e-5)
     with pytest.raises(ConfigError, match="fine_rotation_step"):
         EnvConfig(fine_rotation_step=math.radians(5.0))
+
+
+def test_actor_logits_are_the_actor_before_its_tanh():
+    from mjx_assembly.networks import Actor, actor_logits
+
+    actor = Actor(action_size=3, hidden_width=16)
+    params = actor.init(jax.random.PRNGKey(0), jnp.zeros(7))
+    obs = 3.0 * jax.random.normal(jax.random.PRNGKey(1), (5, 7))
+    np.testing.assert_allclose(np.tanh(actor_logits(params, obs)), actor.apply(params, obs), atol=1e-6)
