@@ -25,17 +25,10 @@ import os
 import sys
 import time
 
+from mjx_assembly.cli_fields import OneLineParser
 from mjx_assembly.names import display_name
 
 EXPERIMENT_CHOICES = ("1", "2", "3", "4", "all")
-
-
-class OneLineParser(argparse.ArgumentParser):
-    """argparse whose errors are one line on stderr and exit code 2."""
-
-    def error(self, message: str):  # noqa: D401 - argparse API
-        sys.stderr.write(f"eval.py: error: {message}\n")
-        raise SystemExit(2)
 
 
 def build_parser() -> OneLineParser:

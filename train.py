@@ -17,7 +17,7 @@ import os
 import sys
 import time
 
-from mjx_assembly.cli_fields import field_flags
+from mjx_assembly.cli_fields import OneLineParser, field_flags
 from mjx_assembly.first_run import outcome_line, startup_line
 from mjx_assembly.training import DEFAULT_CPU_OVERRIDES, DEFAULT_CPU_PRESET, TrainConfig
 
@@ -29,14 +29,6 @@ CONFIG_FLAGS: dict[str, tuple[str, type, str]] = {f.flag: (f.field, f.type, f.he
 FLAG_CHOICES: dict[str, tuple] = {f.flag: f.choices for f in _FIELD_FLAGS if f.choices}
 # Flags that may change when resuming (they do not change what one chunk computes).
 RESUMABLE = {"total_episodes", "checkpoint_every", "keep_checkpoints"}
-
-
-class OneLineParser(argparse.ArgumentParser):
-    """argparse with a single-line error message (exit code 2) instead of usage + error."""
-
-    def error(self, message: str):  # noqa: D401 - argparse API
-        sys.stderr.write(f"train.py: error: {message}\n")
-        raise SystemExit(2)
 
 
 def _bool(text: str) -> bool:

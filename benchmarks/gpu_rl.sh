@@ -22,6 +22,8 @@ case "$stage" in
     done
     wait
     grep -h "rl_sweep:" "$OUT"/sweep_*.log; grep -h -i "error\|Traceback" "$OUT"/sweep_*.log | head
+    # One run directory per variant: packed, since at most 8 files come back from the device.
+    (cd "$OUT" && tar czf sweep.tgz sweep && rm -rf sweep)
     ;;
   learn)
     task=${TASK:-square}; run=runs/rl_${task}_${BACKEND:-kinematic}

@@ -5,7 +5,8 @@
 
 A variant is NAME or NAME:FIELD=VALUE,FIELD=VALUE with TrainConfig fields, or env.FIELD for EnvConfig
 fields. Variants run one after another (each compiles once), for a fixed number of chunks or
-seconds; every variant's metrics go to OUT/NAME.jsonl and the last lines print one row per variant
+seconds; every variant is a run directory OUT/NAME (config.json, metrics.jsonl: plots and the
+notebook read it) and the last lines print one row per variant
 (noise-free success from the paper's start, curriculum difficulty, chunks and seconds to 90%).
 """
 
@@ -19,6 +20,7 @@ import time
 import jax
 import numpy as np
 
+from mjx_assembly.plots import load_run, solved_at
 from mjx_assembly.training import build_env, chunk_row, make_train, preset, seed_key
 
 
@@ -39,7 +41,7 @@ def parse_variant(text: str) -> tuple[str, dict, dict]:
 
 
 def run_variant(preset_name: str, fields: dict, env_fields: dict, chunks: int, seconds: float,
-                out_path: str) -> dict:
+                run_dir: str) -> dict:
     if env_fields:
         fields = {**fields, "env_overrides": tuple(env_fields.items())}
     config = preset(preset_name, **fields)
@@ -49,36 +51,33 @@ def run_variant(preset_name: str, fields: dict, env_fields: dict, chunks: int, s
     state = jax.jit(init)(seed_key(config))
     compiled = jax.jit(run_chunk).lower(state).compile()
     compile_s = time.time() - t0
-    start, rows = time.time(), []
-    with open(out_path, "w") as f:
+    os.makedirs(run_dir, exist_ok=True)
+    with open(os.path.join(run_dir, "config.json"), "w") as f:
+        json.dump({"preset": preset_name, "config": config.to_dict()}, f, indent=1)
+    start = time.time()
+    with open(os.path.join(run_dir, "metrics.jsonl"), "w") as f:
         for chunk in range(1, chunks + 1):
             state, metrics = compiled(state)
             row = {"chunk": chunk, "wall_time": time.time() - start, **chunk_row(metrics, config.num_envs)}
-            rows.append(row)
             f.write(json.dumps(row) + "\n")
             if seconds and row["wall_time"] >= seconds:
                 break
 
-    def seeds(key):  # one value per seed, NaN for "no episode"
-        out = []
-        for r in rows:
-            v = r.get(key)
-            v = v if isinstance(v, list) else [v]
-            out.append([np.nan if x is None else x for x in v])
-        return np.asarray(out, float)
+    run = load_run(run_dir)
 
-    greedy, difficulty = seeds("greedy_success_rate"), seeds("curriculum_difficulty")
-    solved = []
-    for s in range(greedy.shape[1]):
-        hit = np.nonzero(greedy[:, s] >= 0.9)[0]
-        solved.append(None if len(hit) == 0 else (int(hit[0]) + 1, round(rows[hit[0]]["wall_time"], 1)))
-    last = lambda a: [None if np.isnan(x) else round(float(x), 2) for x in
-                      [a[np.isfinite(a[:, s]), s][-1] if np.isfinite(a[:, s]).any() else np.nan
-                       for s in range(a.shape[1])]]
-    return {"compile_s": round(compile_s, 1), "chunks": len(rows), "seconds": round(rows[-1]["wall_time"], 1),
-            "env_steps": rows[-1]["env_steps"], "greedy_last": last(greedy),
-            "difficulty_last": last(difficulty) if difficulty.size and np.isfinite(difficulty).any() else None,
-            "solved_at(chunk,s)": solved}
+    def last_finite(key: str) -> list[float | None] | None:
+        if key not in run.metrics:
+            return None
+        return [round(float(v[np.isfinite(v)][-1]), 2) if np.isfinite(v).any() else None
+                for v in run.metrics[key]]
+
+    return {"compile_s": round(compile_s, 1), "chunks": int(run.metrics["chunk"][0, -1]),
+            "seconds": round(float(run.metrics["wall_time"][0, -1]), 1),
+            "env_steps": int(run.metrics["env_steps"][0, -1]),
+            "greedy_last": last_finite("greedy_success_rate"),
+            "difficulty_last": last_finite("curriculum_difficulty"),
+            "solved_at(chunk,s)": [None if hit is None else (int(hit["chunk"]), round(hit["wall_time"], 1))
+                                   for hit in solved_at(run)]}
 
 
 def main() -> None:
@@ -94,7 +93,7 @@ def main() -> None:
     for text in args.variant or ["base"]:
         name, fields, env_fields = parse_variant(text)
         results[name] = run_variant(args.preset, fields, env_fields, args.chunks, args.seconds,
-                                    os.path.join(args.out, f"{name}.jsonl"))
+                                    os.path.join(args.out, name))
         print(f"rl_sweep: {name} ({text}): {json.dumps(results[name])}", flush=True)
     with open(os.path.join(args.out, "summary.json"), "w") as f:
         json.dump(results, f, indent=1)

@@ -7,14 +7,29 @@ Python keeps no attribute docstrings at run time; they are read once from the cl
 
 from __future__ import annotations
 
+import argparse
 import ast
 import dataclasses
 import functools
 import inspect
 import re
+import sys
 import textwrap
 import typing
 from typing import Any, Literal
+
+
+class OneLineParser(argparse.ArgumentParser):
+    """argparse whose errors are one line on stderr, ``LABEL: error: MESSAGE``, and exit code 2,
+    instead of usage + error. ``label`` defaults to ``prog``."""
+
+    def __init__(self, *args: Any, label: str | None = None, **kwargs: Any):
+        super().__init__(*args, **kwargs)
+        self.label = label or self.prog
+
+    def error(self, message: str):  # noqa: D401 - argparse API
+        sys.stderr.write(f"{self.label}: error: {message}\n")
+        raise SystemExit(2)
 
 
 @dataclasses.dataclass(frozen=True)

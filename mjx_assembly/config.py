@@ -270,7 +270,8 @@ class EnvConfig:
         _positive(self, "clearance", "hole_depth", "control_dt", "physics_dt", "max_joint_step",
                   "sigma", "position_tolerance", "angle_tolerance", "success_depth",
                   "force_rate_limit", "torque_rate_limit", "workspace_radius", "max_translation_step",
-                  "max_rotation_step", "cartesian_damping", "obs_fine_position", "obs_fine_angle")
+                  "max_rotation_step", "cartesian_damping", "obs_fine_position", "obs_fine_angle",
+                  "curriculum_top_height")
         if self.shaft_width is not None and self.shaft_width <= 0:
             raise ConfigError(f"shaft_width must be > 0, got {self.shaft_width}")
         if self.physics_dt > self.control_dt:
@@ -322,8 +323,6 @@ class EnvConfig:
         if not 0.0 < self.curriculum_bore_margin < self.success_depth:
             raise ConfigError(f"curriculum_bore_margin must lie in (0, success_depth), got "
                               f"{self.curriculum_bore_margin}")
-        if not self.curriculum_top_height > 0:
-            raise ConfigError(f"curriculum_top_height must be > 0, got {self.curriculum_top_height}")
         if not 0.0 <= self.shaping_target_depth <= self.hole_depth:
             raise ConfigError(f"shaping_target_depth must lie in [0, hole_depth], got {self.shaping_target_depth}")
         if abs(self.hole_tilt) > math.radians(60):

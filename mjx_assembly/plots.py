@@ -23,6 +23,7 @@ from typing import Sequence
 
 import numpy as np
 
+from mjx_assembly.cli_fields import OneLineParser
 from mjx_assembly.names import display_name
 
 TASK_TITLES = {"round": "Circular shaft-hole", "square": "Square shaft-hole", None: "Assembly"}
@@ -437,14 +438,8 @@ def synthetic_run(path: str, algo: str = "dmddpg", task: str = "square", num_see
 
 # -------------------------------------------------------------------------------------------- CLI
 
-class _OneLineParser(argparse.ArgumentParser):
-    def error(self, message: str):  # noqa: D401 - argparse API
-        sys.stderr.write(f"plots: error: {message}\n")
-        raise SystemExit(2)
-
-
 def main(argv: list[str] | None = None) -> int:
-    p = _OneLineParser(prog="python -m mjx_assembly.plots", description=__doc__,
+    p = OneLineParser(prog="python -m mjx_assembly.plots", label="plots", description=__doc__,
                        formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("runs", nargs="+", metavar="RUN_DIR", help="train.py run directories")
     p.add_argument("--out", default="plots", help="output directory for the PNGs (default: plots)")

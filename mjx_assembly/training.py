@@ -295,7 +295,7 @@ class TrainConfig:
             fail(f"experiment must be 1, 2, 3 or 4, got {self.experiment}")
         for name in ("max_episode_steps", "num_envs", "total_episodes", "num_seeds", "hidden_width",
                      "batch_size", "updates_per_step", "policy_delay", "n_step", "steps_per_chunk",
-                     "checkpoint_every", "keep_checkpoints", "replay_capacity"):
+                     "checkpoint_every", "keep_checkpoints", "replay_capacity", "curriculum_min_episodes"):
             value = getattr(self, name)
             if not isinstance(value, int) or isinstance(value, bool) or value < 1:
                 fail(f"{name} must be an integer >= 1, got {value!r}")
@@ -305,11 +305,9 @@ class TrainConfig:
             fail(f"gamma must lie in [0, 1], got {self.gamma}")
         if not 0.0 < self.tau <= 1.0:
             fail(f"tau must lie in (0, 1], got {self.tau}")
-        for name in ("actor_lr", "critic_lr"):
+        for name in ("actor_lr", "critic_lr", "reward_scale"):
             if not getattr(self, name) > 0:
                 fail(f"{name} must be > 0, got {getattr(self, name)}")
-        if not (math.isfinite(self.reward_scale) and self.reward_scale > 0):
-            fail(f"reward_scale must be a finite number > 0, got {self.reward_scale}")
         for name in ("max_grad_norm", "exploration_noise", "target_noise", "target_noise_clip",
                      "local_critic_weight", "action_penalty", "saturation_penalty"):
             if getattr(self, name) < 0:
@@ -342,9 +340,6 @@ class TrainConfig:
         if not 0.0 <= self.curriculum_demote <= self.curriculum_promote <= 1.0:
             fail(f"curriculum_demote ({self.curriculum_demote}) and curriculum_promote "
                  f"({self.curriculum_promote}) must satisfy 0 <= demote <= promote <= 1")
-        if (not isinstance(self.curriculum_min_episodes, int) or isinstance(self.curriculum_min_episodes, bool)
-                or self.curriculum_min_episodes < 1):
-            fail(f"curriculum_min_episodes must be an integer >= 1, got {self.curriculum_min_episodes!r}")
         if self.replay_slots < self.n_step + 1:
             fail("replay_capacity must hold more than n_step vector steps")
         self.env_config()  # validates the env fields (raises ConfigError naming the field)

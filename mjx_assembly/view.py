@@ -17,18 +17,13 @@ import os
 import sys
 import time
 
+from mjx_assembly.cli_fields import OneLineParser
 from mjx_assembly.logging_utils import RolloutProgress
 from mjx_assembly.names import display_name
 
 
-class _OneLineParser(argparse.ArgumentParser):
-    def error(self, message: str):  # noqa: D401 - argparse API
-        sys.stderr.write(f"view: error: {message}\n")
-        raise SystemExit(2)
-
-
-def build_parser() -> _OneLineParser:
-    p = _OneLineParser(prog="python -m mjx_assembly.view", description=__doc__,
+def build_parser() -> OneLineParser:
+    p = OneLineParser(prog="python -m mjx_assembly.view", label="view", description=__doc__,
                        formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--checkpoint", required=True, metavar="RUN_DIR",
                    help="a train.py run directory or an exported actor (config.json + checkpoints/)")
