@@ -156,7 +156,7 @@ def make_model(config: "TrainConfig", layout: AgentLayout, obs_size: int, action
     n_agents, obs_dim, act_dim = layout.num_agents, layout.agent_obs_size, layout.agent_action_size
     n_critics = 2 if config.twin_critics else 1
     actor_net = Actor(action_size=act_dim, hidden_width=config.hidden_width)
-    critic_net = Critic(hidden_width=config.hidden_width)
+    critic_net = Critic(hidden_width=config.hidden_width, layer_norm=config.critic_layer_norm)
     actor_opt = _optimizer(config.actor_lr, config.max_grad_norm)
     critic_opt = _optimizer(config.critic_lr, config.max_grad_norm)
 

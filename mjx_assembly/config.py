@@ -127,6 +127,14 @@ class EnvConfig:
     success_reward: float = 100.0
     """r_vc of Eq 21."""
 
+    step_reward_weight: float = 1.0
+    """Weight of the per-step terms R_1 and R_2 (Eq 24-29), also the local critics' rewards; 1: the
+    paper. They pay a shaft that hovers in the virtual space up to 1 + e + π ≈ 6.9 per step, worth
+    ~680 at γ = 0.99, so finishing (r_vc = 100, plus ``success_value_bonus``) is worth only a seventh
+    more than never finishing, a margin a critic's error easily hides. 0 leaves the
+    potential-based shaping (which pays every policy that never ends the same) and r_vc as the
+    only rewards for progress."""
+
     success_value_bonus: bool = False
     """Add to R_g the discounted value of staying in the hole forever, max(R_1 + R_2)·γ/(1 − γ).
     Under Eq 21-30 as printed, hovering inside the virtual sphere earns up to 1 + e + π ≈ 6.9 per
@@ -310,8 +318,8 @@ class EnvConfig:
         if len(self.hole_pos) != 3 or len(self.hole_pos_range) != 2:
             raise ConfigError("hole_pos needs (x, y, z) and hole_pos_range needs (dx, dy)")
         for name in ("hole_pos_range", "start_noise", "hole_tilt_range", "hole_yaw_range",
-                     "shaping_potential", "shaping_orientation", "curriculum_lateral_slope",
-                     "curriculum_joint_noise"):
+                     "shaping_potential", "shaping_orientation", "step_reward_weight",
+                     "curriculum_lateral_slope", "curriculum_joint_noise"):
             value = getattr(self, name)
             values = value if isinstance(value, tuple) else (value,)
             if any(v < 0 for v in values):

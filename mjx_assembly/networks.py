@@ -23,12 +23,15 @@ class MLP(nn.Module):
     """Dense layers with ReLU between them; ``features[-1]`` is the output width."""
 
     features: Sequence[int]
+    layer_norm: bool = False
 
     @nn.compact
     def __call__(self, x: jax.Array) -> jax.Array:
         for i, width in enumerate(self.features):
             x = nn.Dense(width, kernel_init=_KERNEL_INIT, name=f"dense_{i}")(x)
             if i < len(self.features) - 1:
+                if self.layer_norm:
+                    x = nn.LayerNorm(name=f"norm_{i}")(x)
                 x = nn.relu(x)
         return x
 
@@ -48,11 +51,12 @@ class Critic(nn.Module):
     """Q(s, a) → scalar. The action is concatenated to the state at the input layer."""
 
     hidden_width: int = 256
+    layer_norm: bool = False
 
     @nn.compact
     def __call__(self, obs: jax.Array, action: jax.Array) -> jax.Array:
         x = jnp.concatenate([obs, action], axis=-1)
-        return MLP((self.hidden_width, self.hidden_width, 1))(x)[..., 0]
+        return MLP((self.hidden_width, self.hidden_width, 1), self.layer_norm)(x)[..., 0]
 
 
 def actor_logits(params, obs: jax.Array) -> jax.Array:

@@ -88,7 +88,7 @@ def success_reward(config: EnvConfig) -> float:
     """r_vc, plus (with ``success_value_bonus``) the value of the largest per-step shaping reward."""
     if not config.success_value_bonus:
         return config.success_reward
-    max_per_step = 1.0 + math.e + math.pi   # max R_1 (r_L + r_in) + max R_2
+    max_per_step = config.step_reward_weight * (1.0 + math.e + math.pi)   # max R_1 + max R_2
     return config.success_reward + max_per_step * config.gamma / (1.0 - config.gamma)
 
 
@@ -161,8 +161,8 @@ def reward_terms(
         "R_F": jnp.where(collision, config.collision_penalty, 0.0),     # Eq 22
         "R_workspace": jnp.where(left & ~collision, config.collision_penalty, 0.0),
         "R_theta": -jnp.log(jnp.sum(jnp.abs(joint_step)) + 1.0),       # Eq 23, as a penalty
-        "R_1": jnp.where(inside, r_1, 0.0),
-        "R_2": jnp.where(inside, r_2, 0.0),
+        "R_1": jnp.where(inside, config.step_reward_weight * r_1, 0.0),
+        "R_2": jnp.where(inside, config.step_reward_weight * r_2, 0.0),
         "shaping": jnp.where(config.shaping_potential > 0, shaping, 0.0),
     }
     parts = {

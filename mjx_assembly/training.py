@@ -132,6 +132,11 @@ class TrainConfig:
     """Width of the two hidden layers of every actor and critic (3 dense layers each; the paper
     gives no width)."""
 
+    critic_layer_norm: bool = False
+    """Layer normalization after each hidden layer of every critic (not in the paper). It bounds
+    the features a critic's TD targets feed back into, the usual remedy when many updates per
+    env step let off-policy Q estimates drift (Ball et al. 2023, Nauman et al. 2024)."""
+
     gamma: float = 0.99
     """Discount γ (Table 3); also passed to the env's potential-based shaping."""
 

@@ -185,3 +185,19 @@ def test_twin_critics_and_delayed_actor():
     _tree_close(skipped.global_critic.target_params, nets.global_critic.target_params)
     moved, _ = update(nets, batch, jax.random.PRNGKey(2), jnp.int32(2))
     assert not np.allclose(jax.tree.leaves(moved.actor.params)[0], jax.tree.leaves(nets.actor.params)[0])
+
+
+def test_critic_layer_norm_adds_norm_layers_only_to_critics():
+    plain = _nets("dmddpg")
+    normed = _nets("dmddpg", critic_layer_norm=True)
+    names = lambda tree: {"/".join(str(getattr(k, "key", k)) for k in path)
+                          for path, _ in jax.tree_util.tree_flatten_with_path(tree)[0]}
+    assert not any("norm_" in n for n in names(plain.global_critic.params))
+    assert any("norm_" in n for n in names(normed.global_critic.params))
+    assert names(normed.actor.params) == names(plain.actor.params)
+    _, model = _model("dmddpg", critic_layer_norm=True)
+    moved, metrics = jax.jit(model.update)(normed, _batch(jax.random.PRNGKey(1)), jax.random.PRNGKey(2),
+                                           jnp.int32(2))
+    assert all(np.isfinite(np.asarray(v)).all() for v in jax.tree.leaves(metrics))
+    assert not np.allclose(jax.tree.leaves(moved.global_critic.params)[0],
+                           jax.tree.leaves(normed.global_critic.params)[0])

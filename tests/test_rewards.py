@@ -139,3 +139,19 @@ def test_success_value_bonus_outweighs_hovering():
     _, t, _ = _terms([0.0, 0.0, 0.01], config=bonus, success=True)
     hover_forever = (1 + math.e + math.pi) * 0.99 / 0.01
     assert t["R_g"] == pytest.approx(100 + hover_forever, rel=1e-5)
+
+
+def test_step_reward_weight_scales_r1_r2_and_the_hover_bonus():
+    tip = [0.0, 0.0, -0.05]
+    _, full, _ = _terms(tip)
+    half = CFG.replace(step_reward_weight=0.5)
+    _, t, _ = _terms(tip, config=half)
+    assert t["R_1"] == pytest.approx(0.5 * full["R_1"], rel=1e-6)
+    assert t["R_2"] == pytest.approx(0.5 * full["R_2"], rel=1e-6)
+    none = CFG.replace(step_reward_weight=0.0, success_value_bonus=True)
+    _, t0, _ = _terms(tip, config=none, success=True)
+    assert t0["R_1"] == t0["R_2"] == 0.0
+    # Nothing is paid for hovering, so the success bonus that outweighs hovering vanishes too.
+    assert t0["R_g"] == pytest.approx(100.0)
+    with pytest.raises(ValueError, match="step_reward_weight"):
+        CFG.replace(step_reward_weight=-1.0)
