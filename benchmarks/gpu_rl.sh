@@ -2,7 +2,8 @@
 # Reward-only (issue 14) device stages. Usage on the device, after installing the carried wheels:
 #   bash benchmarks/gpu_rl.sh sweep   VARIANT...   # variants of gpu_rl on the toy, side by side
 #   bash benchmarks/gpu_rl.sh learn              # train.py --preset gpu_rl, export, eval on MJX
-# SECONDS_EACH, CHUNKS, BACKEND, TASK, SEEDS, LEARN_SECONDS, TRIALS, EXTRA come from the environment.
+# SECONDS_EACH, CHUNKS, BACKEND, TASK, SEEDS, LEARN_SECONDS, TRIALS, EXTRA, VARIANT come from the
+# environment.
 set -u
 OUT=${OUT:-/tmp/out}; mkdir -p "$OUT"
 export PYTHONUNBUFFERED=1 JAX_COMPILATION_CACHE_DIR=$PWD/.jaxcache JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS=1
@@ -22,11 +23,18 @@ case "$stage" in
     done
     wait
     grep -h "rl_sweep:" "$OUT"/sweep_*.log; grep -h -i "error\|Traceback" "$OUT"/sweep_*.log | head
+    python benchmarks/rl_sweep.py --best --out "$OUT/sweep" | tee "$OUT/best_variant.txt" /tmp/best_variant.txt
     # One run directory per variant: packed, since at most 8 files come back from the device.
     (cd "$OUT" && tar czf sweep.tgz sweep && rm -rf sweep)
     ;;
   learn)
     task=${TASK:-square}; run=runs/rl_${task}_${BACKEND:-kinematic}
+    # VARIANT: a sweep variant (NAME:FIELD=VALUE,...) trained with train.py; "best": the last sweep's.
+    variant=${VARIANT:-}; [ "$variant" = best ] && variant=$(cat /tmp/best_variant.txt)
+    if [ -n "$variant" ]; then
+      EXTRA="${EXTRA:-} $(python benchmarks/rl_sweep.py --flags "${variant%%,backend=*}")"
+      echo "variant: $variant"
+    fi
     timeout $(( ${LEARN_SECONDS:-240} + 200 )) python train.py --preset gpu_rl --backend ${BACKEND:-kinematic} \
       --task "$task" --num-seeds ${SEEDS:-3} --out "$run" --no-progress --max-seconds ${LEARN_SECONDS:-240} \
       ${EXTRA:-} > "$OUT/learn_$task.log" 2>&1

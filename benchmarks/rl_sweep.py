@@ -71,13 +71,47 @@ def run_variant(preset_name: str, fields: dict, env_fields: dict, chunks: int, s
         return [round(float(v[np.isfinite(v)][-1]), 2) if np.isfinite(v).any() else None
                 for v in run.metrics[key]]
 
+    def tail_mean(key: str) -> float | None:
+        v = run.metrics[key][0] if key in run.metrics else np.array([np.nan])
+        v = v[len(v) * 3 // 4:]
+        return round(float(np.nanmean(v)), 3) if np.isfinite(v).any() else None
+
     return {"compile_s": round(compile_s, 1), "chunks": int(run.metrics["chunk"][0, -1]),
+            "difficulty_last_quarter": tail_mean("curriculum_difficulty"),
+            "difficulty_max": round(float(np.nanmax(run.metrics["curriculum_difficulty"][0])), 2)
+            if "curriculum_difficulty" in run.metrics else None,
+            "greedy_last_quarter": tail_mean("greedy_success_rate"),
             "seconds": round(float(run.metrics["wall_time"][0, -1]), 1),
             "env_steps": int(run.metrics["env_steps"][0, -1]),
             "greedy_last": last_finite("greedy_success_rate"),
             "difficulty_last": last_finite("curriculum_difficulty"),
             "solved_at(chunk,s)": [None if hit is None else (int(hit["chunk"]), round(hit["wall_time"], 1))
                                    for hit in solved_at(run)]}
+
+
+def train_flags(text: str) -> list[str]:
+    """A variant as train.py flags: ``--field-name VALUE`` and ``--env FIELD=VALUE``."""
+    _, fields, env_fields = parse_variant(text)
+    flags = []
+    for key, value in fields.items():
+        flags += ["--" + key.replace("_", "-"), str(value).lower() if isinstance(value, bool) else str(value)]
+    for key, value in env_fields.items():
+        flags += ["--env", f"{key}={json.dumps(value)}"]
+    return flags
+
+
+def best_variant(out: str) -> tuple[str, dict]:
+    """The variant of a sweep (OUT/NAME/result.json) that ends at the highest difficulty (last quarter's mean),
+    noise-free success from the paper's start breaking ties."""
+    summary = {}
+    for name in sorted(os.listdir(out)):
+        path = os.path.join(out, name, "result.json")
+        if os.path.exists(path):
+            with open(path) as f:
+                summary[name] = json.load(f)
+    key = lambda item: (item[1].get("difficulty_last_quarter") or 0.0,
+                        item[1].get("greedy_last_quarter") or 0.0)
+    return max(summary.items(), key=key)
 
 
 def main() -> None:
@@ -87,13 +121,25 @@ def main() -> None:
     p.add_argument("--chunks", type=int, default=40)
     p.add_argument("--seconds", type=float, default=0.0, help="stop a variant after this much training")
     p.add_argument("--out", default="runs/sweep")
+    p.add_argument("--flags", metavar="VARIANT", help="print VARIANT as train.py flags and exit")
+    p.add_argument("--best", action="store_true", help="print the spec of OUT's best variant")
     args = p.parse_args()
+    if args.flags is not None:
+        print(" ".join(train_flags(args.flags)))
+        return
+    if args.best:
+        name, result = best_variant(args.out)
+        print(result["spec"])
+        return
     os.makedirs(args.out, exist_ok=True)
     results = {}
     for text in args.variant or ["base"]:
         name, fields, env_fields = parse_variant(text)
-        results[name] = run_variant(args.preset, fields, env_fields, args.chunks, args.seconds,
-                                    os.path.join(args.out, name))
+        results[name] = {"spec": text, **run_variant(args.preset, fields, env_fields, args.chunks,
+                                                     args.seconds, os.path.join(args.out, name))}
+        # One file per variant: several sweep processes may share OUT.
+        with open(os.path.join(args.out, name, "result.json"), "w") as f:
+            json.dump(results[name], f, indent=1)
         print(f"rl_sweep: {name} ({text}): {json.dumps(results[name])}", flush=True)
     with open(os.path.join(args.out, "summary.json"), "w") as f:
         json.dump(results, f, indent=1)
