@@ -21,7 +21,7 @@ import jax
 import numpy as np
 
 from mjx_assembly.plots import load_run, solved_at
-from mjx_assembly.training import build_env, chunk_row, make_train, preset, seed_key
+from mjx_assembly.training import LEVEL_SUCCESS, build_env, chunk_row, make_train, preset, seed_key
 
 
 def parse_variant(text: str) -> tuple[str, dict, dict]:
@@ -81,6 +81,8 @@ def run_variant(preset_name: str, fields: dict, env_fields: dict, chunks: int, s
             "difficulty_max": round(float(np.nanmax(run.metrics["curriculum_difficulty"][0])), 2)
             if "curriculum_difficulty" in run.metrics else None,
             "greedy_last_quarter": tail_mean("greedy_success_rate"),
+            "level_success_last_quarter": {k.split("/", 1)[1]: tail_mean(k) for k in sorted(run.metrics)
+                                           if k.startswith(LEVEL_SUCCESS + "/")},
             "seconds": round(float(run.metrics["wall_time"][0, -1]), 1),
             "env_steps": int(run.metrics["env_steps"][0, -1]),
             "greedy_last": last_finite("greedy_success_rate"),

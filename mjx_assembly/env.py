@@ -219,11 +219,12 @@ class AssemblyEnv:
             paper_prob = (jnp.asarray(c.curriculum_paper_prob, jnp.float32) if paper_prob is None
                           else paper_prob)
             # fold_in, not another split: without the curriculum the key stream stays as it was.
-            qpos, paper = self._curriculum_start(jax.random.fold_in(k_start, 1), qpos, hole_pos,
-                                                 hole_rot, difficulty, paper_prob)
+            qpos, paper, level = self._curriculum_start(jax.random.fold_in(k_start, 1), qpos,
+                                                        hole_pos, hole_rot, difficulty, paper_prob)
             curriculum = {"difficulty": jnp.asarray(difficulty, jnp.float32),
                           "paper_prob": jnp.asarray(paper_prob, jnp.float32),
-                          "paper_start": paper.astype(jnp.float32)}
+                          "paper_start": paper.astype(jnp.float32),
+                          "start_level": level.astype(jnp.float32)}
         data = self._reset_data(qpos, hole_pos, hole_quat)
         tip_pos, tip_rot = kinematics.tip_pose(qpos)
         geo = rewards.geometry(tip_pos, tip_rot, hole_pos, hole_rot, self.config)
@@ -249,8 +250,9 @@ class AssemblyEnv:
 
     def _curriculum_start(self, key: jax.Array, q_paper: jax.Array, hole_pos: jax.Array,
                           hole_rot: jax.Array, difficulty: jax.Array, paper_prob: jax.Array
-                          ) -> tuple[jax.Array, jax.Array]:
-        """(start joint angles, whether they are the paper's start pose) for one episode."""
+                          ) -> tuple[jax.Array, jax.Array, jax.Array]:
+        """(start joint angles, whether they are the paper's start pose, the drawn level u) for one
+        episode; u is 1 for a paper start."""
         c = self.config
         k_u, k_paper, k_dir, k_lat, k_noise = jax.random.split(key, 5)
         u = jax.random.uniform(k_u) * jnp.clip(difficulty, 0.0, 1.0)
@@ -271,7 +273,7 @@ class AssemblyEnv:
         # paper's start rather than starting off the axis it claims.
         converged = (res_pos < 1e-4) & (res_rot < 1e-3)
         paper = (jax.random.uniform(k_paper) < paper_prob) | ~converged
-        return jnp.where(paper, q_paper, qpos), paper
+        return jnp.where(paper, q_paper, qpos), paper, jnp.where(paper, 1.0, u)
 
     def _reset_data(self, qpos: jax.Array, hole_pos: jax.Array, hole_quat: jax.Array):
         data = self._init_data
@@ -309,7 +311,7 @@ class AssemblyEnv:
                   "nan", "nan_action", "lateral_error", "orientation_error", "depth",
                   "force_rate", "torque_rate"]
         if self.config.start_curriculum:
-            names.append("paper_start")
+            names += ["paper_start", "start_level"]
         return {n: jnp.zeros((), jnp.float32) for n in names}
 
     # ------------------------------------------------------------------ step
@@ -450,6 +452,7 @@ class AssemblyEnv:
         })
         if c.start_curriculum:
             metrics["paper_start"] = state.info["paper_start"]
+            metrics["start_level"] = state.info["start_level"]
         metrics = {k: jnp.where(jnp.isfinite(v), v, 0.0).astype(jnp.float32) for k, v in metrics.items()}
 
         info = dict(state.info)

@@ -468,6 +468,24 @@ def build_env(config: TrainConfig):
 
 # --- the chunk -------------------------------------------------------------------------------------
 
+# Bands of the curriculum's start level u (0: deepest in the bore, 0.5: 30 mm above the entrance,
+# 1: the paper's start) whose success is logged apart: the chunk's overall rate hides where the
+# frontier fails.
+LEVEL_BANDS = ((0.0, 0.25), (0.25, 0.5), (0.5, 0.75), (0.75, 1.0))
+LEVEL_SUCCESS = "level_success_rate"
+
+
+def _level_sums(mask: jax.Array, m: dict[str, jax.Array]) -> dict[str, jax.Array]:
+    """Finished episodes and successes per band of start level, of the envs in ``mask``."""
+    out = {}
+    for i, (lo, hi) in enumerate(LEVEL_BANDS):
+        level = m["start_level"]
+        inside = mask * ((level >= lo) & ((level < hi) | (hi >= 1.0))).astype(jnp.float32)
+        out[f"level{i}_finished"] = jnp.sum(inside)
+        out[f"level{i}_success_sum"] = jnp.sum(inside * m["success"])
+    return out
+
+
 def _per(count: jax.Array) -> Callable[[jax.Array], jax.Array]:
     """``v -> v / count``, NaN in a chunk where no episode of that group finished."""
     return lambda v: jnp.where(count > 0, v / jnp.maximum(count, 1), jnp.nan)
@@ -650,7 +668,8 @@ def make_train(config: TrainConfig, env, sample_fn: Callable = replay.sample
             **({"curriculum_finished": jnp.sum(done * (1 - m["paper_start"])),
                 "curriculum_success_sum": jnp.sum(done * (1 - m["paper_start"]) * m["success"]),
                 "paper_finished": jnp.sum(done * m["paper_start"] * learner_env),
-                "paper_success_sum": jnp.sum(done * m["paper_start"] * learner_env * m["success"])}
+                "paper_success_sum": jnp.sum(done * m["paper_start"] * learner_env * m["success"]),
+                **_level_sums(done * (1 - m["paper_start"]), m)}
                if curriculum else {}),
             **{k: jnp.mean(v) for k, v in m.items() if k.startswith("reward/")},
             **{k: v * learning for k, v in losses.items()},
@@ -724,7 +743,9 @@ def make_train(config: TrainConfig, env, sample_fn: Callable = replay.sample
                "curriculum_episodes_this_chunk": finished,
                "curriculum_success_rate": jnp.where(finished > 0, rate, jnp.nan),
                "paper_start_episodes_this_chunk": total["paper_finished"],
-               "paper_start_success_rate": _per(total["paper_finished"])(total["paper_success_sum"])}
+               "paper_start_success_rate": _per(total["paper_finished"])(total["paper_success_sum"]),
+               **{f"{LEVEL_SUCCESS}/{lo:.2f}-{hi:.2f}": _per(total[f"level{i}_finished"])(
+                   total[f"level{i}_success_sum"]) for i, (lo, hi) in enumerate(LEVEL_BANDS)}}
         return ls, out
 
     if config.num_seeds == 1:
