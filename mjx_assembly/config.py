@@ -260,6 +260,13 @@ class EnvConfig:
     """Above the entrance, a start is shifted sideways by up to this times its height (a cone
     that opens upwards, so that aiming at the entrance is learnt, not only descending)."""
 
+    curriculum_top_angle: float = 0.0
+    """Above the entrance, a start is also turned about a random axis by up to this angle (rad)
+    times its height over ``curriculum_top_height``; 0: aligned on the axis. Without it every
+    on-axis start is exactly aligned, so the rotation agent never learns to correct an error
+    before the joint blend hands it several degrees at once, and its own exploration noise
+    tilts the shaft past the bore's ≈0.23° before it enters."""
+
     curriculum_joint_noise: float = 0.05
     """Uniform per-joint noise, rad, on the blended starts, scaled by how far the blend went."""
 
@@ -319,7 +326,7 @@ class EnvConfig:
             raise ConfigError("hole_pos needs (x, y, z) and hole_pos_range needs (dx, dy)")
         for name in ("hole_pos_range", "start_noise", "hole_tilt_range", "hole_yaw_range",
                      "shaping_potential", "shaping_orientation", "step_reward_weight",
-                     "curriculum_lateral_slope", "curriculum_joint_noise"):
+                     "curriculum_lateral_slope", "curriculum_joint_noise", "curriculum_top_angle"):
             value = getattr(self, name)
             values = value if isinstance(value, tuple) else (value,)
             if any(v < 0 for v in values):

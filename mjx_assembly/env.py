@@ -262,8 +262,18 @@ class AssemblyEnv:
         direction = jax.random.uniform(k_dir, (), maxval=2 * math.pi)
         lateral = jax.random.uniform(k_lat) * c.curriculum_lateral_slope * jnp.maximum(height, 0.0)
         offset = jnp.stack([lateral * jnp.cos(direction), lateral * jnp.sin(direction), height])
+        target_rot = hole_rot
+        if c.curriculum_top_angle > 0:
+            # fold_in: the draws above keep the key stream they had without the turn.
+            k_axis, k_angle = jax.random.split(jax.random.fold_in(key, 7))
+            axis = jax.random.normal(k_axis, (3,))
+            axis = axis / jnp.maximum(jnp.linalg.norm(axis), 1e-6)
+            angle = (jax.random.uniform(k_angle) * c.curriculum_top_angle
+                     * jnp.clip(height / c.curriculum_top_height, 0.0, 1.0))
+            turn = kinematics.quaternion_to_rotation(kinematics.axis_angle_quaternion(axis, angle))
+            target_rot = hole_rot @ turn
         q_axis, res_pos, res_rot = kinematics.inverse_kinematics(
-            hole_pos + hole_rot @ offset, hole_rot, jnp.asarray(self._ik_seed), iterations=12,
+            hole_pos + hole_rot @ offset, target_rot, jnp.asarray(self._ik_seed), iterations=12,
             bounds=jnp.asarray(self.joint_range))
         blend = jnp.clip((u - share) / (1.0 - share), 0.0, 1.0)
         noise = jax.random.uniform(k_noise, (6,), minval=-1.0, maxval=1.0) * c.curriculum_joint_noise

@@ -10,7 +10,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from mjx_assembly import kinematics, make_env
+from mjx_assembly import kinematics, make_env, rewards
 from mjx_assembly.config import ConfigError, EnvConfig
 from mjx_assembly.evaluation import eval_env_config
 from mjx_assembly.training import make_train, preset
@@ -177,3 +177,22 @@ def test_actor_logits_are_the_actor_before_its_tanh():
     params = actor.init(jax.random.PRNGKey(0), jnp.zeros(7))
     obs = 3.0 * jax.random.normal(jax.random.PRNGKey(1), (5, 7))
     np.testing.assert_allclose(np.tanh(actor_logits(params, obs)), actor.apply(params, obs), atol=1e-6)
+
+
+def test_top_angle_turns_the_starts_above_the_entrance_only():
+    top = math.radians(10.0)
+    env_t = make_env("square", **CURRICULUM_ENV, curriculum_top_angle=top)
+    one = lambda key: env_t.reset_with_hole(*env_t.reset_inputs(key), difficulty=jnp.float32(0.5),
+                                             paper_prob=jnp.float32(0.0))
+    s = jax.jit(jax.vmap(one))(jax.random.split(jax.random.PRNGKey(3), 128))
+    assert not np.asarray(s.info["paper_start"]).any()   # IK reached every turned pose
+    geo = jax.vmap(lambda q, hp, hr: rewards.geometry(*kinematics.tip_pose(q), hp, hr, env_t.config))(
+        s.data.qpos, s.info["hole_pos"], s.info["hole_rot"])
+    height, angle = np.asarray(geo.vertical), np.asarray(geo.orientation_error)
+    c = env_t.config
+    bound = top * np.clip(height / c.curriculum_top_height, 0.0, 1.0) + math.radians(0.1)
+    assert np.all(angle <= bound)
+    assert np.all(angle[height < 0] < math.radians(0.1))          # aligned in the bore
+    assert np.max(angle[height > 0.5 * c.curriculum_top_height]) > 0.5 * top
+    with pytest.raises(ConfigError, match="curriculum_top_angle"):
+        EnvConfig(curriculum_top_angle=-0.1)
