@@ -13,7 +13,8 @@ and the mean |action| of each agent over the last 20 steps.
 from __future__ import annotations
 
 import argparse
-import math
+import os
+import pickle
 import time
 
 import jax
@@ -79,6 +80,8 @@ def main() -> None:
     p.add_argument("--variant", default="base:")
     p.add_argument("--chunks", type=int, default=100)
     p.add_argument("--trials", type=int, default=512)
+    p.add_argument("--actor", help="pickle of the trained actor parameters: written after training, "
+                                   "or read (and no training) if it exists")
     args = p.parse_args()
     _, fields, env_fields = parse_variant(args.variant)
     if env_fields:
@@ -86,18 +89,26 @@ def main() -> None:
     config = preset(args.preset, **fields)
     env = build_env(config)
     init, run_chunk = make_train(config, env)
-    state = jax.jit(init)(seed_key(config))
-    run_chunk = jax.jit(run_chunk)
-    t0 = time.time()
-    for chunk in range(args.chunks):
-        state, metrics = run_chunk(state)
-    print(f"trained {args.chunks} chunks in {time.time() - t0:.0f} s; difficulty "
-          f"{float(np.mean(metrics['curriculum_difficulty'])):.2f}", flush=True)
+    if args.actor and os.path.exists(args.actor):
+        with open(args.actor, "rb") as f:
+            actor_params = pickle.load(f)
+    else:
+        state = jax.jit(init)(seed_key(config))
+        run_chunk = jax.jit(run_chunk)
+        t0 = time.time()
+        for chunk in range(args.chunks):
+            state, metrics = run_chunk(state)
+        print(f"trained {args.chunks} chunks in {time.time() - t0:.0f} s; difficulty "
+              f"{float(np.mean(metrics['curriculum_difficulty'])):.2f}", flush=True)
+        actor_params = jax.device_get(state.actor.params)
+        if args.actor:
+            with open(args.actor, "wb") as f:
+                pickle.dump(actor_params, f)
     model = make_model(config, layout_for_env(config.algo, env), env.obs_size, env.action_size)
     eval_env = build_env(config.replace(env_overrides=config.env_overrides + (("curriculum_paper_prob", 0.0),)))
     bands = [(0.0, 0.25), (0.25, 0.5), (0.5, 0.525), (0.525, 0.55), (0.55, 0.6), (0.6, 0.75),
              (0.75, 1.01)]
-    out = rollout(eval_env, model.policy, state.actor.params, 1.0, args.trials, config.max_episode_steps)
+    out = rollout(eval_env, model.policy, actor_params, 1.0, args.trials, config.max_episode_steps)
     for row in summarize(*out, bands):
         print("band", {k: (round(v, 3) if isinstance(v, float) else v) for k, v in row.items()}, flush=True)
 

@@ -55,7 +55,13 @@ def geometry(tip_pos: jax.Array, tip_rot: jax.Array, hole_pos: jax.Array, hole_r
         error = _symmetric_orientation_error(hole_rot.T @ tip_rot, config.task)
         alignment = jnp.cos(error / 2)
     else:
-        error = 2.0 * jnp.arccos(full_dot)
+        # The angle of R_G^T R_M as atan2(sin, cos), not 2·arccos(|q_M·q_G|): the same angle, but
+        # arccos near 1 resolves nothing below ~0.05° in float32, a noise floor a fifth of the
+        # bore's tilt tolerance that the orientation shaping would pay out as reward.
+        rel_rot = hole_rot.T @ tip_rot
+        skew = jnp.stack([rel_rot[2, 1] - rel_rot[1, 2], rel_rot[0, 2] - rel_rot[2, 0],
+                          rel_rot[1, 0] - rel_rot[0, 1]])
+        error = jnp.arctan2(0.5 * jnp.linalg.norm(skew), 0.5 * (jnp.trace(rel_rot) - 1.0))
         alignment = full_dot
     return Geometry(
         tip_in_hole=rel,
