@@ -22,7 +22,7 @@ import jax
 import jax.numpy as jnp
 
 from mjx_assembly import make_env  # imports mujoco.mjx without its Warp notices (mjx_assembly._quiet)
-from mjx_assembly.env import full_float32
+from mjx_assembly.env.assembly import full_float32
 from mujoco import mjx
 
 

@@ -31,7 +31,7 @@ case "$stage" in
       --task "$task" --num-seeds ${SEEDS:-3} --out "$run" --no-progress --max-seconds ${LEARN_SECONDS:-240} \
       ${EXTRA:-} > "$OUT/learn_$task.log" 2>&1
     echo "learn rc=$?"; grep -v "^Failed to import" "$OUT/learn_$task.log" | tail -n 4
-    python -m mjx_assembly.checkpointing export "$run" "$OUT/rl_${task}_policy"
+    python -m mjx_assembly.eval.export "$run" "$OUT/rl_${task}_policy"
     for s in $(seq 0 $(( ${SEEDS:-3} - 1 ))); do
       timeout 300 python eval.py --checkpoint "$OUT/rl_${task}_policy" --seed-index $s --backend mjx \
         --experiment all --trials ${TRIALS:-256} --out "$OUT/rl_${task}_policy/eval_mjx_s$s" \

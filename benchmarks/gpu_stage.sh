@@ -45,7 +45,7 @@ learn_and_eval() {
   step "$name" $((secs + 120)) python train.py $setup --out "$run" --no-progress \
     --max-seconds "$secs" ${EXTRA:-}
   # The run directory holds GiBs of replay; what comes back is the actor, its config and metrics.
-  python -m mjx_assembly.checkpointing export "$run" "$policy"
+  python -m mjx_assembly.eval.export "$run" "$policy"
   step "${name}_eval" "$eval_secs" python eval.py --checkpoint "$policy" --backend mjx \
     --experiment all --trials ${TRIALS:-256} --out "$policy/eval_mjx"
 }
@@ -95,7 +95,7 @@ for stage in "$@"; do case "$stage" in
         --task ${TASK:-square} --experiment ${EXPERIMENT:-1} --algo "$a" --seed ${SEED:-0} \
         --num-seeds ${SEEDS:-3} --greedy-fraction ${GREEDY:-0.0625} --max-seconds ${CMP_SECONDS:-75} \
         --out "runs/$name" --no-progress ${EXTRA:-}
-      python -m mjx_assembly.checkpointing export "runs/$name" "$OUT/${name}_policy"
+      python -m mjx_assembly.eval.export "runs/$name" "$OUT/${name}_policy"
     done
     ;;
   unguided)
@@ -104,7 +104,7 @@ for stage in "$@"; do case "$stage" in
     step gpu_unguided $((${LEARN_SECONDS:-240} + 120)) python train.py --preset gpu --backend kinematic \
       --task square --greedy-fraction 0.0625 --max-seconds ${LEARN_SECONDS:-240} --out runs/gpu_unguided \
       --no-progress ${EXTRA:-}
-    python -m mjx_assembly.checkpointing export runs/gpu_unguided "$OUT/gpu_unguided_policy"
+    python -m mjx_assembly.eval.export runs/gpu_unguided "$OUT/gpu_unguided_policy"
     ;;
   *) echo "unknown stage $stage"; exit 2 ;;
 esac; done

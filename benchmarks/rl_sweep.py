@@ -20,8 +20,9 @@ import time
 import jax
 import numpy as np
 
-from mjx_assembly.plots import load_run, solved_at
-from mjx_assembly.training import build_env, chunk_row, make_train, preset, seed_key
+from mjx_assembly.train.config import preset
+from mjx_assembly.train.trainer import build_env, chunk_row, make_train, seed_key
+from mjx_assembly.viz.plots import load_run, solved_at
 
 
 def parse_variant(text: str) -> tuple[str, dict, dict]:

@@ -13,7 +13,7 @@ import jax
 import jax.numpy as jnp
 
 from mjx_assembly import make_env
-from mjx_assembly.env import full_float32
+from mjx_assembly.env.assembly import full_float32
 
 
 def main() -> None:

@@ -5,7 +5,7 @@
     XLA_FLAGS=--xla_force_host_platform_device_count=2 JAX_PLATFORMS=cpu \\
         python benchmarks/scaling.py --backend kinematic --preset cpu --envs 16 --batch 64 --repeats 2
 
-Every row runs ``mjx_assembly.distributed.make_sharded_train`` on a mesh of the first N devices
+Every row runs ``mjx_assembly.train.distributed.make_sharded_train`` on a mesh of the first N devices
 (N = 1, 2, 4, 8 up to what is present, or --devices), past warm-up, so each vector step also runs
 ``updates_per_step`` gradient updates. Modes:
 
@@ -30,10 +30,12 @@ sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
 import jax  # noqa: E402
 
+from mjx_assembly.train import distributed as D  # noqa: E402
+from mjx_assembly.train.config import preset  # noqa: E402
+from mjx_assembly.train.trainer import build_env  # noqa: E402
+
 
 def measure(config, env, num_devices: int, repeats: int) -> dict:
-    from mjx_assembly import distributed as D
-
     dist = D.make_sharded_train(config, env, D.make_mesh(num_devices), donate=True)
     state = dist.init(jax.random.PRNGKey(0))
     t = time.time()
@@ -55,8 +57,6 @@ def measure(config, env, num_devices: int, repeats: int) -> dict:
 
 
 def main() -> None:
-    from mjx_assembly.training import build_env, preset
-
     on_gpu = jax.default_backend() in ("gpu", "cuda", "rocm")
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--preset", default="gpu" if on_gpu else "cpu", help="training preset (gpu|paper|cpu)")

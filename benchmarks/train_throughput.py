@@ -25,6 +25,10 @@ sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 import jax  # noqa: E402
 import jax.numpy as jnp  # noqa: E402
 
+from mjx_assembly.agents.algorithms import Nets, layout_for_env, make_model  # noqa: E402
+from mjx_assembly.train.config import preset  # noqa: E402
+from mjx_assembly.train.trainer import build_env, make_train, make_updates  # noqa: E402
+
 
 def env_alone(env, num_envs: int, steps: int, repeats: int) -> tuple[float, float]:
     """(compile seconds, env steps per second) of ``steps`` vector steps of random actions."""
@@ -55,8 +59,6 @@ def env_alone(env, num_envs: int, steps: int, repeats: int) -> tuple[float, floa
 def training(config, env, repeats: int):
     """(compile seconds, env steps per second, updates per second, learner state) of training
     chunks past warm-up."""
-    from mjx_assembly.training import make_train
-
     init, run_chunk = make_train(config, env)
     state = jax.jit(init)(jax.random.PRNGKey(0))
     t = time.time()
@@ -79,9 +81,6 @@ def training(config, env, repeats: int):
 def updates_alone(config, env, state, repeats: int) -> float:
     """Seconds per chunk of the chunk's updates alone: ``steps_per_chunk`` calls of the trainer's
     own ``make_updates`` step on the replay of ``state`` (one seed), without stepping the envs."""
-    from mjx_assembly.algorithms import Nets, layout_for_env, make_model
-    from mjx_assembly.training import make_updates
-
     if config.num_seeds != 1:
         raise SystemExit("updates_alone measures one seed; run with the preset's num_seeds = 1")
     model = make_model(config, layout_for_env(config.algo, env), int(env.obs_size), int(env.action_size))
@@ -106,8 +105,6 @@ def updates_alone(config, env, state, repeats: int) -> float:
 
 
 def main() -> None:
-    from mjx_assembly.training import build_env, preset
-
     on_gpu = jax.default_backend() in ("gpu", "cuda", "rocm")
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--preset", default="gpu" if on_gpu else "cpu", help="training preset (gpu|paper|cpu)")

@@ -1,6 +1,6 @@
 """Run an exported actor with numpy alone: no JAX, flax, orbax or MuJoCo.
 
-``python -m mjx_assembly.checkpointing export RUN OUT`` writes, beside the orbax checkpoint,
+``python -m mjx_assembly.eval.export RUN OUT`` writes, beside the orbax checkpoint,
 ``OUT/actor.npz`` (the actor's weights), ``OUT/policy.json`` (which observation entries each agent
 reads, which action entries it writes, the layers and activations, the env settings the
 observation depends on) and a copy of this file as ``OUT/policy.py``, so a deployment needs only
@@ -64,7 +64,7 @@ def load(path: str, seed_index: int = 0) -> Callable[[np.ndarray], np.ndarray]:
         action = np.zeros(obs.shape[:-1] + (action_size,))
         for i, (obs_ix, act_ix) in enumerate(agents):
             # Agents with fewer observation entries than the widest see zeros in the rest, as in
-            # training (algorithms.agent_obs pads and masks).
+            # training (agents.algorithms.agent_obs pads and masks).
             x = np.zeros(obs.shape[:-1] + (input_width,))
             x[..., :len(obs_ix)] = obs[..., obs_ix]
             for kernel, bias, fn in layers:

@@ -1,4 +1,8 @@
-"""The one display name of each algorithm, for every table, plot legend and log line.
+"""The names the package's parts share: outcomes, reward terms, and the display name of each
+algorithm and hole, for every table, plot legend and log line.
+
+Defined here once and read everywhere else, so that a table, a plot and a log agree. This module
+imports nothing of the package.
 
 The paper names its method DMDDPG in the text and figures, but its Tables 4 and 6 print it as
 "DE-MADDPG"; this repo says DMDDPG everywhere and gives the paper's table name once, beside the
@@ -7,14 +11,42 @@ paper's numbers (README).
 
 from __future__ import annotations
 
+# --- how an episode (an evaluation trial) ends ----------------------------------------------------
+
+OUTCOMES = ("success", "collision", "out_of_workspace", "timeout", "nan", "nan_action")
+"""How a trial ends; exactly one per trial. 'timeout' = step limit reached (env truncation or the
+rollout's own limit) without success or failure. 'nan_action' = the policy gave a non-finite action
+at some step of a trial that did not succeed: the env zeroes such actions, so the trial would
+otherwise show as a timeout (or whatever the frozen arm ran into)."""
+
+FAILURE_REASONS = OUTCOMES[1:]
+"""The outcomes that are failures."""
+
+# --- rewards (Eq 21-30) -----------------------------------------------------------------------------
+
+REWARD_TERMS = ("R_g", "R_F", "R_workspace", "R_theta", "R_1", "R_2", "shaping")
+"""The terms that add up to the global reward (Eq 30, per step), in logging order; each is logged
+as ``reward/<term>``."""
+
+REWARD_PARTS = ("r_L", "r_z", "r_in", "in_virtual_space")
+"""Parts of R_1 logged for diagnosis as ``reward_part/<part>`` (not summed again)."""
+
+# --- display names ----------------------------------------------------------------------------------
+
 ALGO_DISPLAY = {"dmddpg": "DMDDPG", "maddpg": "MADDPG", "ddpg": "DDPG"}
-"""``TrainConfig.algo`` → display name."""
+"""``algo`` → display name."""
 
 POLICY_DISPLAY = {**ALGO_DISPLAY, "expert": "Expert"}
 """Display names of everything eval.py evaluates: the algorithms and the scripted expert."""
 
 PAPER_TABLE_NAMES = {"dmddpg": "DE-MADDPG"}
 """Where the paper's tables name an algorithm otherwise."""
+
+TABLE_TASK_TITLES = {"round": "Circular shaft-hole assembly", "square": "Square shaft-hole assembly"}
+"""Column-group titles of Table 4 (circular first, as in the paper)."""
+
+PLOT_TASK_TITLES = {"round": "Circular shaft-hole", "square": "Square shaft-hole", None: "Assembly"}
+"""Panel titles of the training-curve figures (None: a run whose config names no task)."""
 
 
 def display_name(algo: str) -> str:

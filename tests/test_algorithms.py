@@ -10,10 +10,10 @@ import numpy as np
 import pytest
 
 from fake_env import FakeEnv
-from mjx_assembly.algorithms import (agent_actions, agent_obs, joint_action, layout_for_env, make_model,
+from mjx_assembly.agents.algorithms import (agent_actions, agent_obs, joint_action, layout_for_env, make_model,
                                      soft_update)
-from mjx_assembly.training import TrainConfig
-from mjx_assembly.types import Batch
+from mjx_assembly.train.config import TrainConfig
+from mjx_assembly.agents.types import Batch
 
 ENV = FakeEnv()
 
@@ -66,7 +66,7 @@ def test_layouts_partition_state_and_actions():
 
 
 def test_uneven_agent_observations_are_zero_padded():
-    from mjx_assembly.algorithms import make_layout
+    from mjx_assembly.agents.algorithms import make_layout
     layout = make_layout(True, 5, (np.array([0, 1]), np.array([2, 3, 4])), ((0, 1, 2), (3, 4, 5)))
     o = agent_obs(layout, jnp.arange(1.0, 6.0))
     np.testing.assert_array_equal(o, [[1, 2, 0], [3, 4, 5]])

@@ -10,10 +10,12 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from mjx_assembly import kinematics, make_env
-from mjx_assembly.config import ConfigError, EnvConfig
-from mjx_assembly.evaluation import eval_env_config
-from mjx_assembly.training import make_train, preset
+from mjx_assembly import make_env
+from mjx_assembly.env import kinematics
+from mjx_assembly.env.config import ConfigError, EnvConfig
+from mjx_assembly.eval.config import eval_env_config
+from mjx_assembly.train.config import preset
+from mjx_assembly.train.trainer import make_train
 
 from test_kinematics import _mdh_chain
 
@@ -171,7 +173,7 @@ def test_fine_rotation_step_near_the_hole_only(env, reset_at):
 
 
 def test_actor_logits_are_the_actor_before_its_tanh():
-    from mjx_assembly.networks import Actor, actor_logits
+    from mjx_assembly.agents.networks import Actor, actor_logits
 
     actor = Actor(action_size=3, hidden_width=16)
     params = actor.init(jax.random.PRNGKey(0), jnp.zeros(7))

@@ -18,8 +18,9 @@ import jax.numpy as jnp
 import pytest
 
 from fake_env import FakeEnv
-from mjx_assembly import distributed as D
-from mjx_assembly.training import TrainConfig, make_train
+from mjx_assembly.train import distributed as D
+from mjx_assembly.train.config import TrainConfig
+from mjx_assembly.train.trainer import make_train
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 TESTS = os.path.join(ROOT, "tests")
@@ -44,8 +45,9 @@ PRELUDE = """
 import warnings
 import jax, jax.numpy as jnp, numpy as np
 from fake_env import FakeEnv
-from mjx_assembly import distributed as D
-from mjx_assembly.training import TrainConfig, make_train
+from mjx_assembly.train import distributed as D
+from mjx_assembly.train.config import TrainConfig
+from mjx_assembly.train.trainer import make_train
 assert jax.device_count() == 2, jax.devices()
 cfg = TrainConfig(backend="kinematic", num_envs=4, hidden_width=16, batch_size=8, updates_per_step=2,
                   warmup_steps=8, replay_capacity=80, steps_per_chunk=6)
@@ -120,7 +122,7 @@ def test_device_count_errors_are_clear():
 ])
 def test_bad_devices_flag_exits_2_with_one_line(flags, text, capsys, tmp_path):
     sys.path.insert(0, ROOT)
-    import train
+    from mjx_assembly.commands import train
 
     with pytest.raises(SystemExit) as exit_info:
         train.main(["--backend", "kinematic", "--num-envs", "2", "--batch-size", "8", "--no-progress",
@@ -166,8 +168,8 @@ assert "all-reduce" in hlo
 assert "all-gather" not in hlo, [l for l in hlo.splitlines() if "all-gather" in l][:3]
 
 # One update on a fixed global batch: sharded along B on 2 devices vs on one device.
-from mjx_assembly.algorithms import Nets, layout_for_env, make_model
-from mjx_assembly import replay
+from mjx_assembly.agents.algorithms import Nets, layout_for_env, make_model
+from mjx_assembly.agents import replay
 model = make_model(cfg, layout_for_env(cfg.algo, env), env.obs_size, env.action_size)
 nets = Nets(s2.actor, s2.global_critic, s2.local_critic)
 batch = replay.sample(jax.device_get(s2.replay), jax.random.PRNGKey(7), 8, cfg.gamma, 1)
@@ -189,7 +191,7 @@ def test_checkpoints_move_between_device_counts(tmp_path):
     and the restored state trains on. 2->1 then continues exactly like the 2-device run would
     (its single-device reference, sample_shards=2)."""
     out = _python(PRELUDE + f"""
-from mjx_assembly.checkpointing import Checkpointer
+from mjx_assembly.train.checkpoint import Checkpointer
 two = D.make_sharded_train(cfg, env, D.make_mesh(2))
 one = D.make_sharded_train(cfg, env, D.make_mesh(1))
 ref = D.make_sharded_train(cfg, env, D.make_mesh(1), sample_shards=2)

@@ -9,8 +9,9 @@ import numpy as np
 import pytest
 from mujoco import mjx
 
-from mjx_assembly import ConfigError, EnvConfig, kinematics, make_env
-from mjx_assembly.expert import make_expert
+from mjx_assembly import ConfigError, EnvConfig, make_env
+from mjx_assembly.env import kinematics
+from mjx_assembly.env.expert import make_expert
 
 
 @pytest.fixture(scope="module")

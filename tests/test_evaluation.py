@@ -12,8 +12,14 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from mjx_assembly import evaluation as ev
-from mjx_assembly.config import EnvConfig
+from mjx_assembly.eval.config import eval_env_config, EvalConfig
+from mjx_assembly.eval.policies import expert_policy, load_run
+from mjx_assembly.eval.rollout import compile_rollout, evaluate_policy
+from mjx_assembly.eval.statistics import summarize
+from mjx_assembly.eval.tables import markdown_table, table4, table6, text_table
+from mjx_assembly.eval.writers import trial_rows, write_outputs
+from mjx_assembly.names import OUTCOMES
+from mjx_assembly.env.config import EnvConfig
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
@@ -28,10 +34,10 @@ def _eval_py():
 def _expert_eval(experiment, task="square", backend="kinematic", trials=3, **kw):
     from mjx_assembly import make_env
 
-    cfg = ev.eval_env_config(EnvConfig(task=task, backend=backend), experiment)
+    cfg = eval_env_config(EnvConfig(task=task, backend=backend), experiment)
     env = make_env(task, config=cfg)
-    records = ev.evaluate_policy(env, ev.expert_policy(env), ev.EvalConfig(trials=trials, **kw))
-    return env, records, ev.summarize(records, cfg.control_dt)
+    records = evaluate_policy(env, expert_policy(env), EvalConfig(trials=trials, **kw))
+    return env, records, summarize(records, cfg.control_dt)
 
 
 @pytest.mark.parametrize("experiment,task", [(1, "square"), (4, "round")])
@@ -56,12 +62,12 @@ def test_one_compiled_rollout_serves_another_experiment():
     poses, equal the trials run on experiment 4's own env (what eval.py relies on to compile once)."""
     from mjx_assembly import make_env
 
-    config = ev.EvalConfig(trials=3)
-    env_1 = make_env("round", config=ev.eval_env_config(EnvConfig(task="round", backend="kinematic"), 1))
+    config = EvalConfig(trials=3)
+    env_1 = make_env("round", config=eval_env_config(EnvConfig(task="round", backend="kinematic"), 1))
     env_4, own, _ = _expert_eval(4, "round", trials=3)
-    policy = ev.expert_policy(env_1)
-    compiled = ev.compile_rollout(env_1, policy, config)
-    shared = ev.evaluate_policy(env_1, policy, config, hole_env=env_4, compiled=compiled)
+    policy = expert_policy(env_1)
+    compiled = compile_rollout(env_1, policy, config)
+    shared = evaluate_policy(env_1, policy, config, hole_env=env_4, compiled=compiled)
     assert np.ptp(shared["hole_x"]) > 0  # experiment 4's poses, not experiment 1's fixed one
     for key in own:
         np.testing.assert_allclose(shared[key], own[key], rtol=1e-5, atol=1e-6, err_msg=key)
@@ -86,7 +92,7 @@ def test_expert_success_rate_reproduced_mjx():
 # ----------------------------------------------------------------------------- tables and files
 
 def _fake_records(n, successes, length=80, outcome="collision"):
-    rec = {o: np.zeros(n, bool) for o in ev.OUTCOMES}
+    rec = {o: np.zeros(n, bool) for o in OUTCOMES}
     rec["success"][:successes] = True
     rec[outcome][successes:] = True
     rec["length"] = np.arange(n) + length
@@ -104,13 +110,13 @@ def _fake_results():
             for e in (1, 2, 3, 4):
                 rec = _fake_records(4, int(4 * rate))
                 results.append({"label": label, "task": task, "experiment": e, "run": f"runs/{label}",
-                                "summary": ev.summarize(rec, 0.1), "_rec": rec})
+                                "summary": summarize(rec, 0.1), "_rec": rec})
     return results
 
 
 def test_summarize_numbers():
     rec = _fake_records(4, 3, length=50, outcome="out_of_workspace")
-    s = ev.summarize(rec, 0.1)
+    s = summarize(rec, 0.1)
     assert s["success_rate"] == 0.75 and s["successes"] == 3
     assert s["time_per_assembly_s"] == pytest.approx(5.1)  # steps 50, 51, 52 x 0.1 s
     assert s["time_std_s"] == pytest.approx(np.std([5.0, 5.1, 5.2], ddof=1))
@@ -119,25 +125,25 @@ def test_summarize_numbers():
 
 
 def test_table4_layout_matches_paper():
-    header, rows = ev.table4(_fake_results(), experiment=1)
+    header, rows = table4(_fake_results(), experiment=1)
     groups, cols = header
     assert groups[0] == "Assembly algorithm"
     assert groups[1:] == ["Circular shaft-hole assembly"] * 3 + ["Square shaft-hole assembly"] * 3
     assert cols[1:] == ["Time per assembly(s)", "Standard deviation", "Success rate%"] * 2
     assert [r[0] for r in rows] == ["DDPG", "MADDPG", "DMDDPG"]
     assert rows[2][3] == "100.0" and rows[0][6] == "50.0"
-    text = ev.text_table(header, rows)
+    text = text_table(header, rows)
     assert "Circular shaft-hole assembly" in text and "DMDDPG" in text
 
 
 def test_table6_layout_matches_paper():
-    header, rows = ev.table6(_fake_results(), task="square")
+    header, rows = table6(_fake_results(), task="square")
     groups, cols = header
     assert groups == ["Experiment", "DDPG", "DDPG", "MADDPG", "MADDPG", "DMDDPG", "DMDDPG"]
     assert cols[1:] == ["Time per assembly(s)", "Success rate%"] * 3
     assert [r[0] for r in rows] == ["Experiment 1", "Experiment 2", "Experiment 3", "Experiment 4"]
     assert rows[3][6] == "100.0"
-    md = ev.markdown_table(header, rows)
+    md = markdown_table(header, rows)
     assert md.splitlines()[0].startswith("| Experiment |") and "| Experiment 4 |" in md
 
 
@@ -146,8 +152,8 @@ def test_write_outputs(tmp_path):
     trials = []
     for r in results:
         rec = r.pop("_rec")
-        trials += ev.trial_rows(r, rec, 0.1)
-    paths = ev.write_outputs(str(tmp_path), results, trials, {"command": "test"}, [1, 2, 3, 4])
+        trials += trial_rows(r, rec, 0.1)
+    paths = write_outputs(str(tmp_path), results, trials, {"command": "test"}, [1, 2, 3, 4])
     data = json.load(open(paths["eval.json"]))
     assert data["command"] == "test" and len(data["results"]) == 24
     md = open(paths["eval.md"]).read()
@@ -162,8 +168,9 @@ def test_write_outputs(tmp_path):
 @pytest.fixture(scope="module")
 def tiny_run(tmp_path_factory):
     """A real train.py-style run directory: config.json + an orbax checkpoint of an untrained learner."""
-    from mjx_assembly.checkpointing import Checkpointer
-    from mjx_assembly.training import build_env, make_train, preset, seed_key
+    from mjx_assembly.train.checkpoint import Checkpointer
+    from mjx_assembly.train.config import preset
+    from mjx_assembly.train.trainer import build_env, make_train, seed_key
 
     run_dir = str(tmp_path_factory.mktemp("run") / "dmddpg_tiny")
     config = preset("cpu", num_envs=2, replay_capacity=64, warmup_steps=2, hidden_width=16,
@@ -182,7 +189,7 @@ def tiny_run(tmp_path_factory):
 
 def test_load_run_restores_the_actor(tiny_run):
     run_dir, state, env = tiny_run
-    run = ev.load_run(run_dir)
+    run = load_run(run_dir)
     assert run.label == "DMDDPG" and run.step == 1 and run.num_seeds == 1
     for a, b in zip(jax.tree.leaves(run.actor_params), jax.tree.leaves(state.actor.params)):
         np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
@@ -196,12 +203,12 @@ def test_load_run_restores_the_actor(tiny_run):
 
 def test_exported_policy_is_small_and_loads_the_same_actor(tiny_run, tmp_path):
     """checkpointing.export_policy: the shippable actor-only copy restores the same parameters."""
-    from mjx_assembly.checkpointing import export_policy
+    from mjx_assembly.eval.export import export_policy
 
     run_dir, state, _ = tiny_run
     out = str(tmp_path / "exported")
     assert export_policy(run_dir, out) == 1
-    run = ev.load_run(out)
+    run = load_run(out)
     assert run.label == "DMDDPG" and run.step == 1
     for a, b in zip(jax.tree.leaves(run.actor_params), jax.tree.leaves(state.actor.params)):
         np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
@@ -269,11 +276,11 @@ def test_bad_options_exit_2(capsys):
 
 def test_eval_env_config_follows_the_experiments():
     base = EnvConfig(start_noise=0.1, hole_tilt_range=0.2, obs_joint_angles=True)
-    c3 = ev.eval_env_config(base, 3)
+    c3 = eval_env_config(base, 3)
     assert c3.hole_tilt == pytest.approx(math.radians(45)) and c3.hole_pos_range == (0.0, 0.0)
     assert c3.start_noise == 0.0 and c3.hole_tilt_range == 0.0  # the paper's test conditions
     assert c3.obs_joint_angles  # what the policy observes stays as trained
-    assert ev.eval_env_config(base, 2, paper_conditions=False).start_noise == 0.1
+    assert eval_env_config(base, 2, paper_conditions=False).start_noise == 0.1
 
 
 SHIPPED = ("dmddpg_square", "dmddpg_round", "dmddpg_square_3seeds", "dmddpg_round_3seeds",

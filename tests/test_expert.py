@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from mjx_assembly import experiment_config, make_env
-from mjx_assembly.expert import ExpertConfig, make_expert
+from mjx_assembly.env.expert import ExpertConfig, make_expert
 
 PER_EXPERIMENT = 2
 STEPS = 110

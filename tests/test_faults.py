@@ -31,11 +31,13 @@ import pytest
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 sys.path.insert(0, ROOT)
 
-import train  # noqa: E402
-from mjx_assembly.checkpointing import CheckpointError, Checkpointer  # noqa: E402
-from mjx_assembly.evaluation import EvalError, load_run  # noqa: E402
-from mjx_assembly.rundir import TermSignal  # noqa: E402
-from mjx_assembly.training import TrainConfig, build_env, make_train, seed_key  # noqa: E402
+from mjx_assembly.commands import train  # noqa: E402
+from mjx_assembly.train.checkpoint import CheckpointError, Checkpointer  # noqa: E402
+from mjx_assembly.eval.config import EvalError  # noqa: E402
+from mjx_assembly.eval.policies import load_run  # noqa: E402
+from mjx_assembly.train.rundir import TermSignal  # noqa: E402
+from mjx_assembly.train.config import TrainConfig  # noqa: E402
+from mjx_assembly.train.trainer import build_env, make_train, seed_key  # noqa: E402
 
 # In-process restores of damaged steps leave orbax read coroutines behind; pytest reports them
 # (its own hook replaces the one checkpointing installs for the CLI, whose stderr is checked here).

@@ -26,11 +26,11 @@ def _run(args: list[str], timeout: int = 300, **env) -> subprocess.CompletedProc
 ENTRY_POINTS = [
     ["train.py", "--help"],
     ["eval.py", "--help"],
-    ["-m", "mjx_assembly.checkpointing", "--help"],
-    ["-m", "mjx_assembly.plots", "--help"],
-    ["-m", "mjx_assembly.scene", "--help"],
+    ["-m", "mjx_assembly.eval.export", "--help"],
+    ["-m", "mjx_assembly.viz.plots", "--help"],
+    ["-m", "mjx_assembly.env.scene", "--help"],
     ["benchmarks/env_throughput.py", "--help"],
-    ["-c", "import mjx_assembly, mujoco.mjx"],
+    ["-c", "from mjx_assembly import make_env; import mujoco.mjx"],
 ]
 
 
@@ -55,7 +55,7 @@ def test_quiet_import_drops_only_the_warp_notices(capsys):
 # --- compile line and progress ----------------------------------------------------------------
 
 def test_ticker_writes_start_and_done_lines_off_a_terminal():
-    from mjx_assembly.logging_utils import Ticker
+    from mjx_assembly.console import Ticker
 
     stream = io.StringIO()
     with Ticker("compiling x", stream=stream) as ticker:
@@ -68,21 +68,24 @@ def test_ticker_writes_start_and_done_lines_off_a_terminal():
 def test_rollout_progress_counts_every_step_once(monkeypatch):
     """The expert on the kinematic toy: the bar reaches its total although trials end early, and
     the compile line comes first."""
-    from mjx_assembly import evaluation, logging_utils, make_env
+    from mjx_assembly import console, make_env
+    from mjx_assembly.eval import rollout
+    from mjx_assembly.eval.config import EvalConfig
+    from mjx_assembly.eval.policies import expert_policy
 
     seen = []
 
-    class Recorder(logging_utils.RolloutProgress):
+    class Recorder(console.RolloutProgress):
         def update(self, steps):
             seen.append(steps)
             super().update(steps)
 
-    monkeypatch.setattr(logging_utils, "RolloutProgress", Recorder)
+    monkeypatch.setattr(rollout, "RolloutProgress", Recorder)
     env = make_env("square", backend="kinematic", max_episode_steps=150)
-    config = evaluation.EvalConfig(trials=3, batch_trials=2, chunk_steps=40)
+    config = EvalConfig(trials=3, batch_trials=2, chunk_steps=40)
     out = io.StringIO()
     monkeypatch.setattr(sys, "stdout", out)
-    records = evaluation.evaluate_policy(env, evaluation.expert_policy(env), config, progress="expert")
+    records = rollout.evaluate_policy(env, expert_policy(env), config, progress="expert")
     assert records["success"].shape == (3,)
     assert sum(seen) == 2 * 160  # two batches of ceil(150 / 40) = 4 scans of 40 steps
     assert out.getvalue().startswith("expert: compiling the rollout ...\n")
@@ -100,9 +103,9 @@ OLD_FLAGS = ("--algo --task --backend --experiment --num-envs --total-episodes -
 
 
 def test_help_is_generated_from_the_config_docstrings():
-    import train
+    from mjx_assembly.commands import train
     from mjx_assembly.cli_fields import attribute_docstrings
-    from mjx_assembly.training import TrainConfig
+    from mjx_assembly.train.config import TrainConfig
 
     docs = attribute_docstrings(TrainConfig)
     assert set(train.CONFIG_FLAGS) >= set(OLD_FLAGS)
@@ -120,7 +123,7 @@ def test_help_is_generated_from_the_config_docstrings():
 # --- TensorBoard --------------------------------------------------------------------------------
 
 def test_metrics_writer_notes_a_missing_tensorboardx(tmp_path, monkeypatch):
-    from mjx_assembly.logging_utils import MetricsWriter
+    from mjx_assembly.train.logs import MetricsWriter
 
     monkeypatch.setitem(sys.modules, "tensorboardX", None)  # import fails as if not installed
     writer = MetricsWriter(str(tmp_path))
@@ -139,7 +142,7 @@ def _greedy_rows(rates_counts):
 
 
 def test_outcome_line_pools_the_noise_free_episodes_of_recent_chunks():
-    from mjx_assembly.first_run import outcome_line
+    from mjx_assembly.train.first_run import outcome_line
 
     rows = _greedy_rows([(0.0, 2)] * 5 + [(None, 0), (1.0, 2)] * 5)  # the last 10: 5 x 2 episodes, all
     line = outcome_line(rows, "runs/x", default_run=True)
@@ -152,8 +155,8 @@ def test_outcome_line_pools_the_noise_free_episodes_of_recent_chunks():
 
 
 def test_default_cpu_run_is_the_guided_preset_with_its_budget(capsys):
-    import train
-    from mjx_assembly.training import DEFAULT_CPU_OVERRIDES, DEFAULT_CPU_PRESET, preset
+    from mjx_assembly.commands import train
+    from mjx_assembly.train.config import DEFAULT_CPU_OVERRIDES, DEFAULT_CPU_PRESET, preset
 
     _, config, name, _ = train.resolve(["--out", "/tmp/unused", "--seed", "3"])
     assert name == DEFAULT_CPU_PRESET == "cpu_guided"

@@ -12,10 +12,10 @@ import optax
 import pytest
 
 from fake_env import FakeEnv
-from mjx_assembly.algorithms import layout_for_env, make_model
-from mjx_assembly.config import ConfigError
-from mjx_assembly.training import TrainConfig, preset
-from mjx_assembly.types import Batch
+from mjx_assembly.agents.algorithms import layout_for_env, make_model
+from mjx_assembly.env.config import ConfigError
+from mjx_assembly.train.config import TrainConfig, preset
+from mjx_assembly.agents.types import Batch
 
 ENV = FakeEnv()
 
@@ -124,7 +124,7 @@ def test_bc_needs_labels_and_validation():
 def test_expert_envs_act_with_the_expert_and_every_transition_is_labelled():
     """On the kinematic toy: the first round(f·E) envs send the expert's action (noise 0), the others
     the actor's; every stored transition carries the expert's label for its own state."""
-    from mjx_assembly.training import build_env, make_train
+    from mjx_assembly.train.trainer import build_env, make_train
 
     cfg = TrainConfig(backend="kinematic", num_envs=4, hidden_width=16, batch_size=8, updates_per_step=1,
                       warmup_steps=0, replay_capacity=40, steps_per_chunk=5, expert_fraction=0.5,
@@ -144,7 +144,7 @@ def test_exploration_noise_spread_and_greedy_envs():
     """exploration_noise_min spreads a fixed std per noisy learner env, geometrically up to
     exploration_noise; greedy_fraction's envs (the last) store the actor's action exactly and their
     episodes alone make the greedy_* metrics."""
-    from mjx_assembly.training import build_env, exploration_scales, make_train
+    from mjx_assembly.train.trainer import build_env, exploration_scales, make_train
 
     cfg = TrainConfig(backend="kinematic", num_envs=8, hidden_width=16, batch_size=8, updates_per_step=1,
                       warmup_steps=0, replay_capacity=400, steps_per_chunk=40, expert_fraction=0.25,
@@ -186,9 +186,11 @@ def test_guided_preset_enters_the_hole_on_kinematic_toy():
     expert at test time) assemble from the paper's start pose without touching a wall (the toy's
     rigid wall test). With joint actions the same budget never entered the hole (0/32,
     hovering at the stand-off; benchmarks/LEVERS_CPU.md), so a regression in a lever shows here."""
-    from mjx_assembly.algorithms import layout_for_env
-    from mjx_assembly.evaluation import EvalConfig, evaluate_policy, obs_policy, summarize
-    from mjx_assembly.training import build_env, make_train
+    from mjx_assembly.agents.algorithms import layout_for_env
+    from mjx_assembly.eval.config import EvalConfig
+    from mjx_assembly.eval.rollout import evaluate_policy, obs_policy
+    from mjx_assembly.eval.statistics import summarize
+    from mjx_assembly.train.trainer import build_env, make_train
 
     cfg = preset("cpu_guided")
     env = build_env(cfg)

@@ -13,8 +13,8 @@ import numpy as np
 import pytest
 
 from mjx_assembly import inference
-from mjx_assembly.checkpointing import export_policy
-from mjx_assembly.evaluation import load_run
+from mjx_assembly.eval.export import export_policy
+from mjx_assembly.eval.policies import load_run
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 

@@ -5,8 +5,8 @@ import numpy as np
 import jax.numpy as jnp
 import pytest
 
-from mjx_assembly import kinematics, scene
-from mjx_assembly.config import EnvConfig
+from mjx_assembly.env import kinematics, scene
+from mjx_assembly.env.config import EnvConfig
 
 
 def _mdh_numpy(alpha, a, theta, d):

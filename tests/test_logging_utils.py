@@ -1,7 +1,7 @@
 """The end-of-run summary line that train.py prints."""
 from __future__ import annotations
 
-from mjx_assembly.logging_utils import summary
+from mjx_assembly.train.logs import summary
 
 
 def _row(chunk, ret, success, episodes):

@@ -1,8 +1,12 @@
-"""The reward-curve notebook executes top to bottom (nbclient) on a tiny synthetic run."""
+"""The reward-curve notebook executes top to bottom (nbclient) on synthetic runs and on the
+shipped ones."""
 
 import os
 
 import pytest
+from synthetic_runs import synthetic_run
+
+from mjx_assembly.viz import plots
 
 nbformat = pytest.importorskip("nbformat")
 nbclient = pytest.importorskip("nbclient")
@@ -29,9 +33,7 @@ def _execute(tmp_path, env):
 
 
 def test_notebook_runs_on_a_given_run_dir(tmp_path):
-    from mjx_assembly import plots
-
-    run = plots.synthetic_run(str(tmp_path / "tiny_run"), "dmddpg", "round", num_seeds=2, chunks=5)
+    run = synthetic_run(str(tmp_path / "tiny_run"), "dmddpg", "round", num_seeds=2, chunks=5)
     out = tmp_path / "png"
     nb = _execute(tmp_path, {"MJX_ASSEMBLY_RUNS": run, "MJX_ASSEMBLY_PLOTS_OUT": str(out),
                              "MPLBACKEND": "module://matplotlib_inline.backend_inline"})
@@ -50,9 +52,10 @@ def test_notebook_defaults_to_the_shipped_runs(tmp_path):
     assert "dmddpg_round_gpu_randomized seed 0: chunk 4," in text  # time to solve, from its metrics
 
 
-def test_notebook_runs_on_synthetic_data(tmp_path):
-    nb = _execute(tmp_path, {"MJX_ASSEMBLY_RUNS": "", "MJX_ASSEMBLY_PLOTS_OUT": "",
-                             "MJX_ASSEMBLY_SYNTHETIC": "1"})
+def test_notebook_overlays_algorithms_of_several_seeds(tmp_path):
+    runs = [synthetic_run(str(tmp_path / "dmddpg"), "dmddpg", "square", num_seeds=3),
+            synthetic_run(str(tmp_path / "ddpg"), "ddpg", "square", num_seeds=3, seed=1, speed=0.5)]
+    nb = _execute(tmp_path, {"MJX_ASSEMBLY_RUNS": " ".join(runs), "MJX_ASSEMBLY_PLOTS_OUT": ""})
     text = "".join(o.get("text", "") for c in nb.cells for o in c.get("outputs", []))
     assert "dmddpg: DMDDPG, task square, 3 seed(s)" in text and "ddpg: DDPG, task square" in text
     assert "not reached (or no greedy_success_rate logged)" in text

@@ -6,7 +6,8 @@ import os
 import numpy as np
 import pytest
 
-from mjx_assembly import plots
+from mjx_assembly.viz import plots
+from synthetic_runs import synthetic_run
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
@@ -15,9 +16,9 @@ ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 def run_dirs(tmp_path_factory):
     root = tmp_path_factory.mktemp("runs")
     return [
-        plots.synthetic_run(str(root / "dmddpg_sq"), "dmddpg", "square", num_seeds=3, chunks=12),
-        plots.synthetic_run(str(root / "ddpg_sq"), "ddpg", "square", num_seeds=1, chunks=12, seed=1),
-        plots.synthetic_run(str(root / "maddpg_rd"), "maddpg", "round", num_seeds=2, chunks=8, seed=2),
+        synthetic_run(str(root / "dmddpg_sq"), "dmddpg", "square", num_seeds=3, chunks=12),
+        synthetic_run(str(root / "ddpg_sq"), "ddpg", "square", num_seeds=1, chunks=12, seed=1),
+        synthetic_run(str(root / "maddpg_rd"), "maddpg", "round", num_seeds=2, chunks=8, seed=2),
     ]
 
 
@@ -33,7 +34,7 @@ def test_load_run_shapes_and_nulls(run_dirs):
 
 
 def test_label_falls_back_to_dir_name(tmp_path):
-    path = plots.synthetic_run(str(tmp_path / "my_variant"), chunks=3)
+    path = synthetic_run(str(tmp_path / "my_variant"), chunks=3)
     os.remove(os.path.join(path, "config.json"))
     run = plots.load_run(path)
     assert run.label == "my_variant" and run.task is None
@@ -53,7 +54,7 @@ def test_aggregate_mean_and_std_over_seeds():
 
 
 def test_seeds_from_separate_dirs_pool(run_dirs, tmp_path):
-    extra = plots.synthetic_run(str(tmp_path / "dmddpg_seed9"), "dmddpg", "square", chunks=12, seed=9)
+    extra = synthetic_run(str(tmp_path / "dmddpg_seed9"), "dmddpg", "square", chunks=12, seed=9)
     runs = plots.load_runs([run_dirs[0], extra])
     groups = plots.group_runs(runs)
     assert list(groups) == [("square", "DMDDPG")]
@@ -103,7 +104,7 @@ def test_cli_bad_dir_is_one_line_exit_2(tmp_path, capsys):
 
 
 def test_bad_json_line(tmp_path):
-    path = plots.synthetic_run(str(tmp_path / "r"), chunks=2)
+    path = synthetic_run(str(tmp_path / "r"), chunks=2)
     with open(os.path.join(path, "metrics.jsonl"), "a") as f:
         f.write("{not json\n")
     with pytest.raises(plots.PlotError, match="line 3"):

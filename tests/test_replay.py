@@ -6,8 +6,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from mjx_assembly import replay
-from mjx_assembly.types import Transition
+from mjx_assembly.agents import replay
+from mjx_assembly.agents.types import Transition
 
 E = 3  # envs
 

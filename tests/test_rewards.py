@@ -6,8 +6,8 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from mjx_assembly import kinematics, rewards
-from mjx_assembly.config import EnvConfig
+from mjx_assembly.env import kinematics, rewards
+from mjx_assembly.env.config import EnvConfig
 
 CFG = EnvConfig(task="square")
 VS = 2 * (0.025 + 0.0008)  # σ·φ, Table 3 and Sec 3.5.2

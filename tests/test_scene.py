@@ -6,8 +6,8 @@ import mujoco
 import numpy as np
 import pytest
 
-from mjx_assembly import scene
-from mjx_assembly.config import EnvConfig
+from mjx_assembly.env import scene
+from mjx_assembly.env.config import EnvConfig
 
 
 def _min_distance(model, data, offset, shaft_rot=np.eye(3)):
@@ -82,7 +82,7 @@ def test_kinematic_wall_test_matches_mujoco_contact(task):
     """The kinematic backend's rigid contact test (rewards.wall_contact) against MuJoCo's own
     distance between the shaft and the hole geoms, on random poses near and in the bore."""
     import jax.numpy as jnp
-    from mjx_assembly import kinematics, rewards
+    from mjx_assembly.env import kinematics, rewards
 
     model, data, half_length = _scene(task)
     config = EnvConfig(task=task, backend="kinematic")

@@ -53,7 +53,7 @@ def _error_lines(stderr: str) -> list[str]:
 def test_bad_flag_exits_2_with_one_line(args, name, capsys):
     """In-process (a subprocess per case costs seconds of imports); the exit code is SystemExit's."""
     sys.path.insert(0, ROOT)
-    import train
+    from mjx_assembly.commands import train
 
     with pytest.raises(SystemExit) as exit_info:
         train.resolve(args)
@@ -71,7 +71,7 @@ def test_bad_flag_process_exit_code_and_help():
     assert len(lines) == 1 and "--num-envs" in lines[0], proc.stderr
     assert "compiled" not in proc.stdout
     sys.path.insert(0, ROOT)
-    import train
+    from mjx_assembly.commands import train
 
     text = train.build_parser().format_help()
     for flag in ("--algo", "--task", "--num-envs", "--total-episodes", "--seed", "--num-seeds", "--out",
@@ -80,8 +80,9 @@ def test_bad_flag_process_exit_code_and_help():
 
 
 def _restore(run_dir, step):
-    from mjx_assembly.checkpointing import Checkpointer
-    from mjx_assembly.training import TrainConfig, build_env, make_train, seed_key
+    from mjx_assembly.train.checkpoint import Checkpointer
+    from mjx_assembly.train.config import TrainConfig
+    from mjx_assembly.train.trainer import build_env, make_train, seed_key
 
     with open(os.path.join(run_dir, "config.json")) as f:
         config = TrainConfig.from_dict(json.load(f)["config"])
@@ -152,7 +153,7 @@ def test_max_seconds_stops_after_a_chunk_with_a_checkpoint(tmp_path, jax_cache):
 def test_smoke_real_env_writes_checkpoints_and_metrics(tmp_path):
     """The real contact-physics env (backend mjx), 2 envs, 3 chunks. Slow: compiling the MJX step
     inside the chunk takes about two minutes on a 2-core CPU."""
-    from mjx_assembly.logging_utils import REQUIRED_KEYS
+    from mjx_assembly.train.logs import REQUIRED_KEYS
 
     out = str(tmp_path / "mjx")
     args = [a for a in TINY if a not in ("--backend", "kinematic")]
@@ -173,7 +174,7 @@ def test_smoke_real_env_writes_checkpoints_and_metrics(tmp_path):
 
 
 def test_env_flag_adds_to_the_preset_env_settings():
-    import train
+    from mjx_assembly.commands import train
 
     _, config, _, _ = train.resolve(["--preset", "cpu_guided", "--env", "obs_relative_pose=True",
                                      "--env", "obs_joint_angles=False", "--out", "/tmp/unused"])

@@ -8,8 +8,9 @@ import numpy as np
 import pytest
 
 from fake_env import FakeEnv
-from mjx_assembly.config import ConfigError
-from mjx_assembly.training import TrainConfig, chunk_row, make_train, preset
+from mjx_assembly.env.config import ConfigError
+from mjx_assembly.train.config import TrainConfig, preset
+from mjx_assembly.train.trainer import chunk_row, make_train
 
 
 def _tiny(**kw) -> TrainConfig:
@@ -104,7 +105,7 @@ def test_learns_on_kinematic_toy(algo):
     fall back now and then, so the test asks for a clear gain in some 3-chunk window, not for
     convergence.
     """
-    from mjx_assembly.training import build_env
+    from mjx_assembly.train.trainer import build_env
 
     cfg = preset("cpu", algo=algo)
     init, run_chunk = make_train(cfg, build_env(cfg))

@@ -5,7 +5,7 @@ import os
 import numpy as np
 import pytest
 
-from mjx_assembly import video
+from mjx_assembly.viz import video
 
 
 @pytest.fixture(scope="module")
@@ -63,9 +63,9 @@ def test_panel_and_gif(gl_backend, env, tmp_path):
 
 def test_render_rollouts_of_the_expert(gl_backend, env, tmp_path):
     """The full path: a 3-step deterministic rollout of the expert, rendered with the panel."""
-    from mjx_assembly import evaluation
+    from mjx_assembly.eval.policies import expert_policy
 
-    path = video.render_rollouts(env, evaluation.expert_policy(env), str(tmp_path / "r.gif"), trials=1,
+    path = video.render_rollouts(env, expert_policy(env), str(tmp_path / "r.gif"), trials=1,
                                  max_steps=3, chunk_steps=3, width=160, height=120, title="expert")
     from PIL import Image
 

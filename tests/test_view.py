@@ -34,7 +34,9 @@ def test_view_replays_the_rollout_in_the_viewer(monkeypatch):
     import mujoco.viewer
     import numpy as np
 
-    from mjx_assembly import make_env, scene, view
+    from mjx_assembly import make_env
+    from mjx_assembly.env import scene
+    from mjx_assembly.viz import view
 
     env = make_env("square", backend="kinematic")
     steps = 5

@@ -8,7 +8,7 @@ from one ``--num-seeds`` run or from several run directories, are interpolated o
 episode grid and drawn as their mean with ±1 std shaded. One panel per task (circular, square),
 one line per algorithm, which is how Figs 14 and 16 overlay DMDDPG with DDPG and MADDPG.
 
-    python -m mjx_assembly.plots runs/dmddpg_square runs/ddpg_square --out results/
+    python -m mjx_assembly.viz.plots runs/dmddpg_square runs/ddpg_square --out results/
 """
 
 from __future__ import annotations
@@ -21,12 +21,12 @@ import os
 import sys
 from typing import Sequence
 
+import matplotlib
+import matplotlib.pyplot as plt
 import numpy as np
 
 from mjx_assembly.cli_fields import OneLineParser
-from mjx_assembly.names import display_name
-
-TASK_TITLES = {"round": "Circular shaft-hole", "square": "Square shaft-hole", None: "Assembly"}
+from mjx_assembly.names import PLOT_TASK_TITLES, display_name
 
 FIGURES = {
     "cumulative_average_return": "Cumulative average total reward per episode (Figs 11, 14, 16)",
@@ -221,8 +221,6 @@ def _task_panels(runs: Sequence[Run], keys: Sequence[str], ylabels: Sequence[str
 
     ``overlays`` maps a row's key to extra (key, linestyle, legend suffix) lines drawn in the same
     panel where the runs have that key (older runs lack it: nothing is drawn)."""
-    import matplotlib.pyplot as plt
-
     tasks = _tasks(runs)
     colors = _colors(list(dict.fromkeys(r.label for r in runs)))
     fig, axes = plt.subplots(len(keys), len(tasks), figsize=(5.5 * len(tasks), 3.6 * len(keys)),
@@ -236,7 +234,7 @@ def _task_panels(runs: Sequence[Run], keys: Sequence[str], ylabels: Sequence[str
                               linestyle=style, suffix=suffix)
             letter = chr(ord("A") + j) if len(tasks) > 1 else ""
             if i == 0:
-                ax.set_title(f"({letter}) {TASK_TITLES.get(task, task)}" if letter else TASK_TITLES.get(task, task))
+                ax.set_title(f"({letter}) {PLOT_TASK_TITLES.get(task, task)}" if letter else PLOT_TASK_TITLES.get(task, task))
             ax.set_xlabel("Episodes")
             ax.set_ylabel(ylabel)
             ax.grid(True, alpha=0.3)
@@ -287,8 +285,6 @@ def reward_term_keys(runs: Sequence[Run]) -> list[str]:
 
 def fig_reward_terms(runs: Sequence[Run], smooth: int = 1):
     """One panel per reward term; color = algorithm, line style = task."""
-    import matplotlib.pyplot as plt
-
     keys = reward_term_keys(runs)
     cols = min(4, max(1, len(keys)))
     rows = max(1, math.ceil(len(keys) / cols))
@@ -339,8 +335,6 @@ def make_figures(runs: Sequence[Run], smooth: int = 1, names: Sequence[str] | No
 
 def save_figures(runs: Sequence[Run], out_dir: str, smooth: int = 1, dpi: int = 110) -> list[str]:
     """Write ``<out_dir>/<name>.png`` for every figure; returns the paths."""
-    import matplotlib.pyplot as plt
-
     os.makedirs(out_dir, exist_ok=True)
     paths = []
     for name, fig in make_figures(runs, smooth=smooth).items():
@@ -370,76 +364,10 @@ def solved_at(run: Run, key: str = "greedy_success_rate", threshold: float = 0.9
     return out
 
 
-# ---------------------------------------------------------------------------- synthetic runs
-
-def synthetic_run(path: str, algo: str = "dmddpg", task: str = "square", num_seeds: int = 1,
-                  chunks: int = 30, episodes_per_chunk: int = 50, seed: int = 0,
-                  speed: float = 1.0) -> str:
-    """Write a fake run directory (config.json + metrics.jsonl with train.py's keys) for tests and
-    for the notebook when no real run is given. Returns ``path``. Curves rise like a learning run;
-    ``speed`` scales how fast."""
-    from mjx_assembly import rewards
-
-    rng = np.random.default_rng(seed)
-    os.makedirs(path, exist_ok=True)
-    with open(os.path.join(path, "config.json"), "w") as f:
-        json.dump({"preset": "synthetic", "config": {"algo": algo, "task": task, "num_seeds": num_seeds}}, f)
-    # Per-seed progress with a little seed-to-seed variation.
-    rates = speed * (1.0 + 0.2 * rng.standard_normal(num_seeds)) / max(chunks / 4, 1)
-    return_sum = np.zeros(num_seeds)
-    rows = []
-    for c in range(1, chunks + 1):
-        progress = 1.0 - np.exp(-rates * c)
-        n_ep = np.maximum(1, episodes_per_chunk + rng.integers(-5, 6, num_seeds))
-        mean_return = -100.0 + 300.0 * progress + 10.0 * rng.standard_normal(num_seeds)
-        episodes = (np.zeros(num_seeds) if c == 1 else np.asarray(rows[-1]["_episodes"])) + n_ep
-        return_sum += mean_return * n_ep
-        success = np.clip(progress + 0.05 * rng.standard_normal(num_seeds), 0, 1)
-        row = {
-            "chunk": c,
-            "_episodes": episodes.tolist(),
-            "episodes": episodes,
-            "env_steps": episodes * 80,
-            "wall_time": 2.0 * c,
-            "env_steps_per_sec": 1000.0,
-            "mean_episode_return": mean_return,
-            "cumulative_average_return": return_sum / episodes,
-            "success_rate": success,
-            "collision_rate": np.clip(0.3 * (1 - progress), 0, 1),
-            "out_of_workspace_rate": np.clip(0.5 * (1 - progress), 0, 1),
-            "episode_length": 200.0 - 120.0 * progress,
-            "loss/critic_global": 10.0 * np.exp(-0.1 * c) + rng.random(num_seeds),
-            "loss/critic_local": 1.0 * np.exp(-0.1 * c) + 0.1 * rng.random(num_seeds),
-            "loss/actor": -mean_return / 10.0,
-            "q/mean": mean_return / 10.0,
-        }
-        for term in rewards.REWARD_TERMS:
-            row[f"reward/{term}"] = progress * rng.uniform(0.5, 1.5) - (0.2 if term == "R_theta" else 0.0)
-        rows.append(row)
-    with open(os.path.join(path, "metrics.jsonl"), "w") as f:
-        for row in rows:
-            out = {}
-            for k, v in row.items():
-                if k == "_episodes":
-                    continue
-                v = np.asarray(v)
-                if k == "chunk" or k == "wall_time" or k == "env_steps_per_sec":
-                    out[k] = v.item() if v.ndim == 0 else float(v.ravel()[0])
-                elif num_seeds == 1:
-                    out[k] = int(v.ravel()[0]) if k in ("episodes", "env_steps") else float(v.ravel()[0])
-                else:
-                    out[k] = [int(x) for x in v] if k in ("episodes", "env_steps") else [float(x) for x in v]
-            if out["chunk"] == 1:  # like train.py: no update yet in the first chunk, losses null
-                for k in ("loss/critic_global", "loss/critic_local", "loss/actor", "q/mean"):
-                    out[k] = None if num_seeds == 1 else [None] * num_seeds
-            f.write(json.dumps(out) + "\n")
-    return path
-
-
 # -------------------------------------------------------------------------------------------- CLI
 
 def main(argv: list[str] | None = None) -> int:
-    p = OneLineParser(prog="python -m mjx_assembly.plots", label="plots", description=__doc__,
+    p = OneLineParser(prog="python -m mjx_assembly.viz.plots", label="plots", description=__doc__,
                        formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("runs", nargs="+", metavar="RUN_DIR", help="train.py run directories")
     p.add_argument("--out", default="plots", help="output directory for the PNGs (default: plots)")
@@ -455,8 +383,6 @@ def main(argv: list[str] | None = None) -> int:
         p.error(f"--smooth must be >= 1, got {args.smooth}")
     if not 0.0 < args.solved <= 1.0:
         p.error(f"--solved must be in (0, 1], got {args.solved}")
-    import matplotlib
-
     matplotlib.use("Agg")  # files only; no display needed
     try:
         runs = load_runs(args.runs, args.labels)

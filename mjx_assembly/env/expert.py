@@ -18,8 +18,8 @@ import math
 import jax
 import jax.numpy as jnp
 
-from mjx_assembly import kinematics
-from mjx_assembly.env import AssemblyEnv, State, full_float32
+from mjx_assembly.env import kinematics
+from mjx_assembly.env.assembly import AssemblyEnv, State, full_float32
 
 
 @dataclasses.dataclass(frozen=True)

@@ -14,7 +14,7 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 
-from mjx_assembly.types import Batch, ReplayState, Transition
+from mjx_assembly.agents.types import Batch, ReplayState, Transition
 
 
 def init(example: Transition, capacity: int) -> ReplayState:

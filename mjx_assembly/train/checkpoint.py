@@ -1,4 +1,5 @@
-"""Orbax checkpoints of the whole learner state, plus the run's config as JSON.
+"""Every orbax call of the package: checkpoints of the whole learner state with the run's config
+as JSON (train.py's save and ``--resume``), and the actor alone (evaluation's restore, export).
 
 A checkpoint holds everything in ``LearnerState`` (online and target parameters, optimizer states,
 replay buffer, env states, RNG, counters), so a restored run continues bit-for-bit where it
@@ -126,17 +127,6 @@ class Checkpointer:
         self.manager.close()
 
 
-def read_config(directory: str, step: int | None = None) -> dict:
-    """The config JSON stored with a checkpoint, without restoring the state."""
-    manager = ocp.CheckpointManager(os.path.abspath(directory))
-    step = manager.latest_step() if step is None else step
-    if step is None:
-        raise FileNotFoundError(f"no checkpoint in {directory}")
-    out = manager.restore(step, args=ocp.args.Composite(config=ocp.args.JsonRestore()))
-    manager.close()
-    return out["config"]
-
-
 # --- checksums -------------------------------------------------------------------------------------
 
 def _leaf_name(path) -> str:
@@ -255,96 +245,60 @@ def _refill_empty(abstract: Any, restored: Any) -> Any:
                               for a, r in zip(leaves, got)])
 
 
-def export_policy(run_dir: str, out_dir: str, step: int | None = None) -> int:
-    """Copy a train.py run's actor (online parameters only) into ``out_dir`` as a small run directory.
+# --- actor only: what evaluation reads and what an exported policy holds ------------------------------
 
-    The result (``config.json``, ``metrics.jsonl``, ``checkpoints/<step>/``) loads with
-    ``eval.py --checkpoint out_dir`` like the full run, but holds kilobytes instead of the learner
-    state (replay buffer, env states, optimizer moments), so trained policies can ship in the repo.
-    It also holds the actor for numpy alone (``write_numpy_actor``). Returns the exported step.
-    """
-    import json
+def checkpoint_steps(directory: str) -> list[int]:
+    """The step numbers saved in a checkpoint directory (``RUN_DIR/checkpoints``), oldest first."""
+    manager = ocp.CheckpointManager(os.path.abspath(directory))
+    try:
+        return sorted(manager.all_steps())
+    finally:
+        manager.close()
 
-    from mjx_assembly.evaluation import load_run, read_run_config
 
-    run = load_run(run_dir, step)
-    os.makedirs(out_dir, exist_ok=True)
-    config = read_run_config(run_dir)
-    with open(os.path.join(out_dir, "config.json"), "w") as f:
-        json.dump({**config, "exported_from": {"run_dir": os.path.normpath(run_dir), "step": run.step}},
-                  f, indent=1)
-    metrics = os.path.join(run_dir, "metrics.jsonl")
-    if os.path.exists(metrics):
-        shutil.copyfile(metrics, os.path.join(out_dir, "metrics.jsonl"))
-    manager = ocp.CheckpointManager(os.path.abspath(os.path.join(out_dir, "checkpoints")),
+def restore_actor(directory: str, step: int, abstract_params: Any, allow_nonfinite: bool,
+                  warn: Callable[[str], None]) -> Any:
+    """The actor's online parameters of one step (numpy), checked against the step's checksums.
+
+    Only ``actor/params`` is read (a partial restore), so a GPU run's replay buffer and env states
+    never have to fit in memory, and it comes back as numpy whatever device layout it was saved
+    from. :class:`CheckpointError` if the step fails; with ``allow_nonfinite`` non-finite
+    parameters only ``warn``."""
+    item = {"actor": {"params": abstract_params}}
+    restore_args = jax.tree.map(lambda _: ocp.RestoreArgs(restore_type=np.ndarray), item)
+    # A policy exported before checksums existed, or one of the shipped ones, has no meta item.
+    with_meta = os.path.isdir(os.path.join(directory, str(step), "meta"))
+    items = {"state": ocp.args.PyTreeRestore(item=item, restore_args=restore_args, partial_restore=True)}
+    if with_meta:
+        items["meta"] = ocp.args.JsonRestore()
+    quiet_closed_loop_callbacks()
+    manager = ocp.CheckpointManager(os.path.abspath(directory))
+    try:
+        out = manager.restore(step, args=ocp.args.Composite(**items))
+    except Exception as e:  # orbax raises many kinds; all mean "not this policy"
+        raise CheckpointError(f"step {step}: cannot restore the actor ({one_line(e)})") from None
+    finally:
+        manager.close()
+    meta = out["meta"] if with_meta else {}
+    if not isinstance(meta, dict):
+        raise CheckpointError(f"step {step}: unreadable meta record")
+    try:
+        verify(step, out["state"], meta, finite_prefixes=("actor/",))
+    except CheckpointError as e:
+        if not (allow_nonfinite and "non-finite" in str(e)):
+            raise
+        warn(f"{e}: evaluating it as asked (its non-finite actions count as nan_action)")
+    return out["state"]["actor"]["params"]
+
+
+def save_actor(directory: str, step: int, actor_params: Any) -> None:
+    """Save the actor's parameters alone as checkpoint ``step`` of ``directory`` (with checksums):
+    what :func:`restore_actor` reads, in kilobytes instead of the whole learner state."""
+    manager = ocp.CheckpointManager(os.path.abspath(directory),
                                     options=ocp.CheckpointManagerOptions(max_to_keep=1, create=True))
-    tree = {"actor": {"params": jax.tree.map(np.asarray, run.actor_params)}}
-    manager.save(run.step, args=ocp.args.Composite(
+    tree = {"actor": {"params": jax.tree.map(np.asarray, actor_params)}}
+    manager.save(step, args=ocp.args.Composite(
         state=ocp.args.StandardSave(tree), meta=ocp.args.JsonSave({"digests": digests(tree)})),
         force=True)
     manager.wait_until_finished()
     manager.close()
-    write_numpy_actor(run, out_dir)
-    return run.step
-
-
-def write_numpy_actor(run, out_dir: str) -> None:
-    """``out_dir/actor.npz`` + ``policy.json`` + ``policy.py``: the actor of ``run`` (an
-    ``evaluation.LoadedRun``) in the numpy-only form that ``mjx_assembly.inference.load`` runs."""
-    import json
-    import shutil
-
-    import numpy as np
-
-    from mjx_assembly import inference
-    from mjx_assembly.evaluation import config_dict
-    from mjx_assembly.training import build_env
-
-    env = build_env(run.train_config)
-    mlp = run.actor_params["params"]["MLP_0"]
-    names = sorted(mlp, key=lambda n: int(n.rsplit("_", 1)[1]))
-    # networks.Actor: ReLU between the dense layers, tanh on the last.
-    activations = ["relu"] * (len(names) - 1) + ["tanh"]
-    arrays = {f"{n}/{k}": np.asarray(mlp[n][k], np.float32) for n in names for k in ("kernel", "bias")}
-    np.savez(os.path.join(out_dir, "actor.npz"), **arrays)
-    layout = run.model.layout
-    agents = [{"obs_indices": [int(i) for i, m in zip(ix, mask) if m > 0],
-               "action_indices": [int(i) for i in act]}
-              for ix, mask, act in zip(layout.obs_indices, layout.obs_mask, layout.action_indices)]
-    spec = {
-        "format": inference.FORMAT,
-        "algo": run.train_config.algo,
-        "num_seeds": run.num_seeds,
-        "observation": {"size": int(env.obs_size),
-                        "fields": [{"name": k, "indices": [int(i) for i in v]}
-                                   for k, v in env.obs_layout.items()]},
-        "action_size": int(env.action_size),
-        "action": ("joint increments, 1 = max_joint_step" if env.config.action_space == "joint" else
-                   "Cartesian tip step in the hole frame (env.joint_step_of)"),
-        "agents": agents,
-        "layers": names,
-        "activations": activations,
-        "env_config": config_dict(env.config),
-        "checkpoint_step": run.step,
-    }
-    with open(os.path.join(out_dir, "policy.json"), "w") as f:
-        json.dump(spec, f, indent=1)
-    shutil.copyfile(inference.__file__, os.path.join(out_dir, "policy.py"))
-
-
-def main() -> None:
-    import argparse
-
-    parser = argparse.ArgumentParser(description="Checkpoint tools.")
-    sub = parser.add_subparsers(dest="command", required=True)
-    export = sub.add_parser("export", help=export_policy.__doc__.splitlines()[0])
-    export.add_argument("run_dir")
-    export.add_argument("out_dir")
-    export.add_argument("--step", type=int, default=None, help="default: the latest")
-    args = parser.parse_args()
-    step = export_policy(args.run_dir, args.out_dir, args.step)
-    print(f"exported {args.run_dir} step {step} -> {args.out_dir}")
-
-
-if __name__ == "__main__":
-    main()

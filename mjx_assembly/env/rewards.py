@@ -16,13 +16,8 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 
-from mjx_assembly import kinematics, scene
-from mjx_assembly.config import EnvConfig
-
-# Names of the terms that add up to the global reward (Eq 30, per step), in logging order.
-REWARD_TERMS = ("R_g", "R_F", "R_workspace", "R_theta", "R_1", "R_2", "shaping")
-# Parts of R_1 logged for diagnosis (not summed again).
-REWARD_PARTS = ("r_L", "r_z", "r_in", "in_virtual_space")
+from mjx_assembly.env import kinematics, scene
+from mjx_assembly.env.config import EnvConfig
 
 # How far below the entrance plane the tip may be while outside the bore before we call it "went
 # around the fixture" (left the workspace). The walls make this unreachable without penetration.

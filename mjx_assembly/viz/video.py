@@ -1,13 +1,14 @@
 """Offscreen rollout videos: ``mujoco.Renderer`` frames with the reward terms and F/T rates beside.
 
-The rollout is the evaluation's own (``evaluation.rollout(record=True)``): the same deterministic
+The rollout is the evaluation's own (``eval.rollout.rollout(record=True)``): the same deterministic
 policy and the same first-episode bookkeeping, with a per-step trace of joint angles, hole pose,
 reward terms and force/torque rates. Frames are rendered afterwards on the host from that trace
 (``mj_forward`` of the joint angles), so the rendering never touches the jitted rollout.
 
 OpenGL: ``MUJOCO_GL`` decides the backend and mujoco reads it at import time. If it is unset,
 :func:`select_gl_backend` probes the headless backends in a subprocess (EGL first with a GPU,
-OSMesa first without; Mesa's EGL also renders on a CPU through llvmpipe) and sets it.
+OSMesa first without; Mesa's EGL also renders on a CPU through llvmpipe), sets it, and points the
+already imported mujoco at it (no GL context exists until a ``Renderer`` is made).
 """
 
 from __future__ import annotations
@@ -17,7 +18,16 @@ import subprocess
 import sys
 from typing import Any, Sequence
 
+import imageio.v2 as imageio
+import jax
+import mujoco
 import numpy as np
+from PIL import Image, ImageDraw, ImageFont
+
+from mjx_assembly.console import RolloutProgress, Ticker
+from mjx_assembly.env.scene import JOINT_NAMES
+from mjx_assembly.eval.rollout import rollout
+from mjx_assembly.names import OUTCOMES, REWARD_TERMS
 
 GL_ENV = "MUJOCO_GL"
 _HEADLESS = ("egl", "osmesa")
@@ -79,6 +89,7 @@ def _patch_imported_mujoco(backend: str) -> None:
     module = sys.modules.get("mujoco.rendering.classic.gl_context")
     if module is None:
         return
+    # Here, not at the top: each of these imports PyOpenGL for its own platform.
     if backend == "egl":
         from mujoco.egl import GLContext
     else:
@@ -89,8 +100,6 @@ def _patch_imported_mujoco(backend: str) -> None:
 # ------------------------------------------------------------------------------------- rendering
 
 def _panel_font(size: int):
-    from PIL import ImageFont
-
     try:
         return ImageFont.load_default(size=size)
     except TypeError:  # Pillow < 10.1: bitmap font only
@@ -111,8 +120,6 @@ def compose_frame(image: np.ndarray, lines: list[tuple[str, float | None, float,
                   panel_width: int = 280, banner: str | None = None,
                   banner_color: tuple = (40, 160, 60)) -> np.ndarray:
     """The rendered ``image`` with a side panel: header text, labelled bars, F/T rate history."""
-    from PIL import Image, ImageDraw
-
     h, w = image.shape[:2]
     canvas = Image.new("RGB", (w + panel_width, h), (24, 24, 28))
     canvas.paste(Image.fromarray(image), (0, 0))
@@ -158,8 +165,6 @@ class FrameRenderer:
     """Renders a trace step by step through ``mujoco.Renderer`` (call :meth:`close` when done)."""
 
     def __init__(self, env, width: int = 400, height: int = 300, camera: str = "closeup"):
-        import mujoco
-
         self.env = env
         self.model = env.mj_model
         names = [self.model.camera(i).name for i in range(self.model.ncam)]
@@ -174,14 +179,11 @@ class FrameRenderer:
                               f"{os.environ.get(GL_ENV, '')!r}: {' '.join(str(e).split())[:200]}") from None
 
     def render(self, qpos: np.ndarray, mocap_pos: np.ndarray, mocap_quat: np.ndarray) -> np.ndarray:
-        import mujoco
-
         qpos = np.asarray(qpos)
         if qpos.shape[0] == self.model.nq:
             self.data.qpos[:] = qpos
         else:  # only the six arm joints in the trace
-            from mjx_assembly import scene
-            adr = [self.model.jnt_qposadr[self.model.joint(n).id] for n in scene.JOINT_NAMES]
+            adr = [self.model.jnt_qposadr[self.model.joint(n).id] for n in JOINT_NAMES]
             self.data.qpos[adr] = qpos
         self.data.mocap_pos[:] = np.asarray(mocap_pos).reshape(self.data.mocap_pos.shape)
         self.data.mocap_quat[:] = np.asarray(mocap_quat).reshape(self.data.mocap_quat.shape)
@@ -197,14 +199,12 @@ def trial_frames(renderer: FrameRenderer, traces: dict[str, np.ndarray], records
                  trial: int, title: str = "", hold_frames: int = 10,
                  max_frames: int | None = None) -> list[np.ndarray]:
     """Frames of one trial's first episode, with the panel; the last frame is held with the outcome."""
-    from mjx_assembly import evaluation, rewards
-
     cfg = renderer.env.config
     live = np.flatnonzero(traces["live"][trial])
     if max_frames is not None:
         live = live[:max_frames]
-    outcome = next((o for o in evaluation.OUTCOMES if records[o][trial]), "running")
-    terms = [t for t in rewards.REWARD_TERMS if f"reward/{t}" in traces]
+    outcome = next((o for o in OUTCOMES if records[o][trial]), "running")
+    terms = [t for t in REWARD_TERMS if f"reward/{t}" in traces]
     frames, ret = [], 0.0
     force_hist, torque_hist = [], []
     for n, k in enumerate(live):
@@ -247,8 +247,6 @@ def write_video(path: str, frames: list[np.ndarray], fps: int = 10) -> str:
     ext = os.path.splitext(path)[1].lower()
     os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
     if ext == ".gif":
-        from PIL import Image
-
         images = [Image.fromarray(f) for f in frames]
         # One shared adaptive palette keeps the file small and the colors steady between frames.
         palette = images[0].quantize(colors=255, method=Image.Quantize.MEDIANCUT)
@@ -258,8 +256,6 @@ def write_video(path: str, frames: list[np.ndarray], fps: int = 10) -> str:
         return path
     if ext == ".mp4":
         try:
-            import imageio.v2 as imageio
-
             writer = imageio.get_writer(path, fps=fps, codec="libx264", macro_block_size=8)
         except Exception as e:  # no ffmpeg backend installed
             raise RenderError(f"writing .mp4 needs imageio-ffmpeg (pip install imageio-ffmpeg) or "
@@ -278,11 +274,6 @@ def render_rollouts(env, policy, path: str, trials: int = 2, seed: int = 0, max_
 
     ``progress``: a label for a compile line and progress bar over the rollout, then a line while
     the frames render (an MJX rollout compiles for a minute or so on a CPU, silently otherwise)."""
-    import jax
-
-    from mjx_assembly import evaluation
-    from mjx_assembly.logging_utils import RolloutProgress, Ticker
-
     select_gl_backend()
     max_steps = max_steps or env.config.max_episode_steps
     keys = jax.random.split(jax.random.PRNGKey(seed), trials)
@@ -290,8 +281,8 @@ def render_rollouts(env, policy, path: str, trials: int = 2, seed: int = 0, max_
     if progress is not None:
         bar = RolloutProgress(progress, -(-max_steps // chunk_steps) * chunk_steps)
     try:
-        records, traces = evaluation.rollout(env, policy, keys, max_steps, chunk_steps=chunk_steps,
-                                             record=True, on_chunk=bar.update if bar else None)
+        records, traces = rollout(env, policy, keys, max_steps, chunk_steps=chunk_steps,
+                                  record=True, on_chunk=bar.update if bar else None)
     finally:
         if bar is not None:
             bar.close()

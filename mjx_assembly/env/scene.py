@@ -12,7 +12,7 @@ Contact geometry is chosen for what MJX's JAX implementation supports:
 Only the shaft collides (contype 1, conaffinity 0) and only the hole is hit (contype 0,
 conaffinity 1): arm links carry mass and inertia but no collision, so MJX only tests shaft-hole pairs.
 
-``python -m mjx_assembly.scene --task square --out scene.xml`` writes the scene for the MuJoCo viewer.
+``python -m mjx_assembly.env.scene --task square --out scene.xml`` writes the scene for the MuJoCo viewer.
 """
 
 from __future__ import annotations
@@ -25,10 +25,10 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
-from mjx_assembly.config import EnvConfig
-from mjx_assembly.kinematics import TIP_OFFSET
+from mjx_assembly.env.config import EnvConfig
+from mjx_assembly.env.kinematics import TIP_OFFSET
 
-MODELS_DIR = Path(os.environ.get("MJX_ASSEMBLY_MODELS", Path(__file__).resolve().parent.parent / "models"))
+MODELS_DIR = Path(os.environ.get("MJX_ASSEMBLY_MODELS", Path(__file__).resolve().parents[2] / "models"))
 ARM_XML = MODELS_DIR / "ba006n.xml"
 
 SENSOR_THICKNESS = 0.025

@@ -2,7 +2,7 @@
 that tells what the noise-free actor reached and how to check it.
 
 The first run of a new user is ``python train.py`` on a machine without a GPU; its start-up line
-names the preset and budget it chose (``training.DEFAULT_CPU_PRESET``), and its last line must not
+names the preset and budget it chose (``train.config.DEFAULT_CPU_PRESET``), and its last line must not
 leave a success rate of the noisy training envs to be read as the policy failing.
 """
 
@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import shlex
 
-from mjx_assembly.training import DEFAULT_CPU_EXPECTED, DEFAULT_CPU_OVERRIDES, DEFAULT_CPU_PRESET
+from mjx_assembly.train.config import DEFAULT_CPU_EXPECTED, DEFAULT_CPU_OVERRIDES, DEFAULT_CPU_PRESET
 
 # Noise-free episodes end only every other chunk or so with a few greedy envs: pool a window.
 GREEDY_WINDOW = 10

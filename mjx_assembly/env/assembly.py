@@ -20,7 +20,6 @@ from typing import Any
 
 import jax
 import jax.numpy as jnp
-import mujoco
 import numpy as np
 from flax import struct
 
@@ -29,8 +28,9 @@ from mjx_assembly._quiet import quiet_mjx_import
 with quiet_mjx_import():
     from mujoco import mjx
 
-from mjx_assembly import kinematics, rewards, scene
-from mjx_assembly.config import EnvConfig
+from mjx_assembly.env import kinematics, rewards, scene
+from mjx_assembly.env.config import EnvConfig
+from mjx_assembly.names import REWARD_PARTS, REWARD_TERMS
 
 # The servo target moves linearly across the whole step, so a constant action is a constant joint
 # velocity: ramping faster and holding stopped the arm every step, and those accelerations alone
@@ -79,7 +79,7 @@ class State:
 
 
 class AssemblyEnv:
-    """BA006N shaft-hole assembly; see :class:`mjx_assembly.config.EnvConfig` for every setting."""
+    """BA006N shaft-hole assembly; see :class:`mjx_assembly.env.config.EnvConfig` for every setting."""
 
     def __init__(self, config: EnvConfig):
         self.config = config
@@ -303,8 +303,8 @@ class AssemblyEnv:
         return jnp.concatenate([rot.T @ force, rot.T @ (torque - jnp.cross(offset, force))])
 
     def _zero_metrics(self) -> dict[str, jax.Array]:
-        names = [f"reward/{t}" for t in rewards.REWARD_TERMS]
-        names += [f"reward_part/{p}" for p in rewards.REWARD_PARTS]
+        names = [f"reward/{t}" for t in REWARD_TERMS]
+        names += [f"reward_part/{p}" for p in REWARD_PARTS]
         names += ["episode_return", "episode_length", "success", "collision", "out_of_workspace",
                   "nan", "nan_action", "lateral_error", "orientation_error", "depth",
                   "force_rate", "torque_rate"]

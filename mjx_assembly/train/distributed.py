@@ -1,4 +1,4 @@
-"""Data-parallel training over a device mesh (issue 5): JAX's own SPMD, no home-made scheme.
+"""Data-parallel training over a device mesh: JAX's own SPMD, no home-made scheme.
 
     mesh = make_mesh(num_devices)                  # 1-D mesh, axis 'data'
     dist = make_sharded_train(config, env, mesh)   # jitted init / run_chunk with shardings
@@ -38,10 +38,10 @@ What the global batch means
     ``config.batch_size`` stays the number of transitions per gradient update over all devices
     (the global batch): N devices draw ``batch_size / N`` each from their own ``num_envs / N``
     envs, so the update is exactly the single-device update on the concatenated batch. Every
-    stored transition has the same chance to be drawn as in today's uniform sampling; the draw is
+    stored transition has the same chance to be drawn as in single-device uniform sampling; the draw is
     stratified by env shard (each shard contributes exactly B/N) instead of i.i.d. over all
     envs. With one device nothing changes: the same key and the same ``replay.sample`` call, so
-    one device gives the same results as ``jax.jit(run_chunk)`` today. For a single-device
+    one device gives the same results as ``jax.jit(run_chunk)``. For a single-device
     reference of an N-device run, ``sample_shards=N`` on a 1-device mesh draws the same
     stratified batch without ``shard_map`` (what the equality test compares against).
 
@@ -68,7 +68,8 @@ import numpy as np
 from jax.sharding import AxisType, Mesh, NamedSharding
 from jax.sharding import PartitionSpec as P
 
-from mjx_assembly import replay
+from mjx_assembly.agents import replay
+from mjx_assembly.train.trainer import make_train
 
 DATA = "data"
 
@@ -193,7 +194,7 @@ def env_axes(state, num_envs: int, num_seeds: int = 1) -> Any:
                         _warned.add(name)
                         warnings.warn(f"distributed: LearnerState field {name!r} is not in ENV_AXES; "
                                       f"sharding a leaf along axis {a - lead} (size num_envs). Add it "
-                                      "to mjx_assembly.distributed.ENV_AXES.", stacklevel=3)
+                                      "to mjx_assembly.train.distributed.ENV_AXES.", stacklevel=3)
                     return a
             return None
         return one
@@ -308,8 +309,6 @@ def make_sharded_train(config, env, mesh: Mesh | None = None, sample_shards: int
     single-device reference of an N-device run. ``donate`` donates the state buffers to
     ``run_chunk`` (halves peak memory of a large replay; the caller must not reuse the input).
     """
-    from mjx_assembly.training import make_train
-
     mesh = make_mesh() if mesh is None else mesh
     check_divisible(config.num_envs, config.batch_size, mesh.size)
     sampler = make_sampler(mesh, sample_shards)

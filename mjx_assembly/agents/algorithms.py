@@ -38,18 +38,15 @@ observation, so the trained policy runs without the expert at evaluation time.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Callable, NamedTuple
+from typing import Any, Callable, NamedTuple
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 import optax
 
-from mjx_assembly.networks import Actor, Critic, actor_logits
-from mjx_assembly.types import AgentLayout, Batch, NetState, Params
-
-if TYPE_CHECKING:
-    from mjx_assembly.training import TrainConfig
+from mjx_assembly.agents.networks import Actor, Critic, actor_logits
+from mjx_assembly.agents.types import AgentLayout, Batch, NetState, Params
 
 
 @dataclass(frozen=True)
@@ -149,8 +146,11 @@ def _optimizer(lr: float, max_grad_norm: float) -> optax.GradientTransformation:
     return optax.adam(lr)
 
 
-def make_model(config: "TrainConfig", layout: AgentLayout, obs_size: int, action_size: int) -> Model:
-    """Build the networks and the update for ``config.algo`` on ``layout``."""
+def make_model(config: Any, layout: AgentLayout, obs_size: int, action_size: int) -> Model:
+    """Build the networks and the update for ``config.algo`` on ``layout``.
+
+    ``config`` is any object with the update's settings as attributes (``algo``, the network
+    widths and learning rates, the TD3 and behaviour-cloning options)."""
     spec = ALGORITHMS[config.algo]
     use_local = spec.use_local_critic
     n_agents, obs_dim, act_dim = layout.num_agents, layout.agent_obs_size, layout.agent_action_size

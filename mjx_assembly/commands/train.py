@@ -1,0 +1,313 @@
+"""Train DMDDPG, MADDPG or DDPG on the shaft-hole assembly task.
+
+    python train.py                                   # GPU: DMDDPG, square hole, paper preset
+                                                      # no GPU: the guided cpu_guided preset, 1-3 min
+    python train.py --algo maddpg --task round --num-seeds 3 --out runs/maddpg_round
+    python train.py --out runs/maddpg_round --resume  # continue a stopped run exactly
+
+Writes RUN_DIR/config.json, RUN_DIR/metrics.jsonl (one row per chunk), RUN_DIR/checkpoints/ and,
+if tensorboardX is installed, RUN_DIR/tensorboard/.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import time
+
+import jax
+
+from mjx_assembly.cli_fields import OneLineParser, field_flags
+from mjx_assembly.console import Ticker
+from mjx_assembly.env.config import ConfigError
+from mjx_assembly.train.checkpoint import CheckpointError, Checkpointer
+from mjx_assembly.train.config import (DEFAULT_CPU_OVERRIDES, DEFAULT_CPU_PRESET, PRESETS_DOC,
+                                       TrainConfig, preset)
+from mjx_assembly.train.distributed import (DistributedError, check_devices, describe, make_mesh,
+                                            make_sharded_train, maybe_initialize_distributed)
+from mjx_assembly.train.first_run import outcome_line, startup_line
+from mjx_assembly.train.logs import MetricsWriter, Progress, read_metrics, summary
+from mjx_assembly.train.rundir import RunDirError, TermSignal, claim, read_stored_config, write_json
+from mjx_assembly.train.trainer import build_env, chunk_row, nonfinite_report, seed_key
+
+# Flag name → (TrainConfig field, type, help), generated from TrainConfig's fields and the docstring
+# under each (--env sets env_overrides). Defaults come from the preset, so every flag defaults to
+# "not given" and only given flags override the preset.
+_FIELD_FLAGS = field_flags(TrainConfig, exclude=("env_overrides",))
+CONFIG_FLAGS: dict[str, tuple[str, type, str]] = {f.flag: (f.field, f.type, f.help) for f in _FIELD_FLAGS}
+FLAG_CHOICES: dict[str, tuple] = {f.flag: f.choices for f in _FIELD_FLAGS if f.choices}
+# Flags that may change when resuming (they do not change what one chunk computes).
+RESUMABLE = {"total_episodes", "checkpoint_every", "keep_checkpoints"}
+
+
+def _bool(text: str) -> bool:
+    if text.lower() in ("1", "true", "yes", "on"):
+        return True
+    if text.lower() in ("0", "false", "no", "off"):
+        return False
+    raise argparse.ArgumentTypeError(f"expected 0 or 1, got {text!r}")
+
+
+def build_parser() -> OneLineParser:
+    p = OneLineParser(prog="train.py", description=__doc__,
+                      formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--preset", choices=tuple(PRESETS_DOC), default=None,
+                   help=" ".join(f"{k}: {v}" for k, v in PRESETS_DOC.items())
+                   + f" Default: paper with a GPU, {DEFAULT_CPU_PRESET} without one.")
+    group = p.add_argument_group("training settings (each defaults to the preset's value)")
+    for flag, (field, typ, text) in CONFIG_FLAGS.items():
+        group.add_argument(flag, dest=field, type=_bool if typ is bool else typ, default=None,
+                           choices=FLAG_CHOICES.get(flag), help=text)
+    p.add_argument("--env", action="append", default=[], metavar="FIELD=VALUE",
+                   help="override any EnvConfig field, e.g. --env shaping_potential=1.0 "
+                        "--env start_noise=0.05 (repeatable; values parsed as JSON, else text)")
+    p.add_argument("--out", default=None,
+                   help="run directory (default: runs/<algo>_<task>_seed<seed>_<date-time>)")
+    p.add_argument("--resume", action="store_true",
+                   help="continue the run in --out from its latest checkpoint, with its stored config")
+    p.add_argument("--overwrite", action="store_true",
+                   help="start a fresh run in an --out that holds one, deleting its config, metrics "
+                        "and checkpoints")
+    p.add_argument("--max-chunks", type=int, default=None,
+                   help="stop after this many chunks in total (resumable sessions; tests)")
+    p.add_argument("--max-seconds", type=float, default=None,
+                   help="stop after the chunk that passes this many seconds of training in this "
+                        "invocation (compile not counted) and save a checkpoint: fits a run into a "
+                        "time-limited session, to be continued with --resume")
+    p.add_argument("--no-tensorboard", action="store_true", help="do not write TensorBoard events")
+    p.add_argument("--devices", type=int, default=None, metavar="N",
+                   help="data-parallel over the first N devices: envs, replay and each update's batch "
+                        "split over them, parameters replicated (default: all devices; num-envs and "
+                        "batch-size must divide by N). A resumed run may use another N.")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    return p
+
+
+def _parse_env_overrides(parser: OneLineParser, items: list[str]) -> tuple[tuple[str, object], ...]:
+    out = []
+    for item in items:
+        if "=" not in item:
+            parser.error(f"--env expects FIELD=VALUE, got {item!r}")
+        key, text = item.split("=", 1)
+        # Python spellings too: --env obs_joint_angles=False must not become the truthy "False".
+        python_literals = {"True": True, "False": False, "None": None}
+        try:
+            value = python_literals[text] if text in python_literals else json.loads(text)
+        except json.JSONDecodeError:
+            value = text
+        out.append((key.strip(), tuple(value) if isinstance(value, list) else value))
+    return tuple(out)
+
+
+def _name_flag(message: str, given: dict) -> str:
+    """Point a config error at the flag that sets the field it names."""
+    flags = [flag for flag, (field, _, _) in CONFIG_FLAGS.items() if message.startswith(field + " ")]
+    env_fields = [k for k, _ in given.get("env_overrides", ())]
+    if not flags and (message.startswith("env override")
+                      or any(message.startswith(k + " ") for k in env_fields)):
+        flags = ["--env"]
+    return f"{flags[0]}: {message}" if flags else message
+
+
+def _has_gpu() -> bool:
+    return jax.default_backend() in ("gpu", "cuda", "rocm")
+
+
+def resolve(argv: list[str] | None = None):
+    """Parse and validate everything (no compilation): (args, config, preset name, run dir)."""
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    given = {field: getattr(args, field) for _, (field, _, _) in CONFIG_FLAGS.items()
+             if getattr(args, field) is not None}
+    if args.env:
+        given["env_overrides"] = _parse_env_overrides(parser, args.env)
+    if args.max_chunks is not None and args.max_chunks < 1:
+        parser.error(f"--max-chunks must be >= 1, got {args.max_chunks}")
+    if args.max_seconds is not None and not args.max_seconds > 0:
+        parser.error(f"--max-seconds must be > 0, got {args.max_seconds}")
+
+    if args.resume:
+        if args.out is None:
+            parser.error("--resume needs --out RUN_DIR")
+        if args.overwrite:
+            parser.error("--resume continues the run in --out; --overwrite would delete it")
+        try:
+            stored = read_stored_config(args.out)
+        except RunDirError as e:
+            parser.error(str(e))
+        fixed = sorted(set(given) - RESUMABLE)
+        if fixed:
+            parser.error(f"--resume continues the stored config; these flags cannot change: "
+                         + ", ".join(fixed))
+        try:
+            config = TrainConfig.from_dict(stored["config"])
+        except (ConfigError, TypeError, ValueError, AttributeError) as e:
+            parser.error(f"--resume: {os.path.join(args.out, 'config.json')} does not hold a valid "
+                         f"config ({' '.join(str(e).split())})")
+        try:
+            config = config.replace(**given)
+        except (ConfigError, TypeError) as e:
+            parser.error(_name_flag(str(e), given))
+        return args, config, stored.get("preset", "?"), args.out
+
+    try:  # validate against the paper preset first, so errors come before any device probing
+        preset("paper", **given)
+    except (ConfigError, TypeError) as e:  # TypeError: a value of the wrong type reached a check
+        parser.error(_name_flag(str(e), given))
+    name = args.preset
+    if name is None:
+        name = "paper" if _has_gpu() else DEFAULT_CPU_PRESET
+        if name == DEFAULT_CPU_PRESET:
+            given = {**DEFAULT_CPU_OVERRIDES, **given}
+    try:
+        config = preset(name, **given)
+    except (ConfigError, TypeError) as e:
+        parser.error(_name_flag(str(e), given))
+    if args.preset is None and name == DEFAULT_CPU_PRESET:
+        print(startup_line(argv if argv is not None else sys.argv[1:]), flush=True)
+    out = args.out or os.path.join(
+        "runs", f"{config.algo}_{config.task}_seed{config.seed}_{time.strftime('%Y%m%d-%H%M%S')}")
+    return args, config, name, out
+
+
+# --- devices (train.distributed) ----------------------------------------------------------------
+
+def _check_devices(args, config) -> int:
+    """The device count of --devices (default all), or a one-line error and exit 2 (no compiling)."""
+    try:
+        return check_devices(args.devices, config.num_envs, config.batch_size)
+    except DistributedError as e:
+        build_parser().error(str(e))
+
+
+def _claim_run_dir(args, out: str):
+    """Lock ``out`` for this run (refusing a second writer or a fresh run over another run), or a
+    one-line error and exit 2. Only the first process of a multi-host job writes the directory."""
+    if jax.process_index() > 0:
+        return None
+    try:
+        return claim(out, resume=args.resume, overwrite=args.overwrite)
+    except RunDirError as e:
+        build_parser().error(str(e))
+
+
+def _restore_intact(ckpt, abstract_state, out: str):
+    """The newest checkpoint of ``out`` that passes its checks, one warning line per newer one that
+    does not (set aside in ``out/checkpoints.damaged``), or a one-line error and exit 2."""
+
+    def warn(text: str) -> None:
+        sys.stderr.write(f"train.py: warning: {text}\n")
+
+    try:
+        return ckpt.restore_latest_intact(abstract_state, warn,
+                                          set_aside=os.path.join(out, "checkpoints.damaged"))
+    except CheckpointError as e:
+        build_parser().error(f"--resume {out}: {e}; start it over with --overwrite")
+
+
+def main(argv: list[str] | None = None) -> int:
+    maybe_initialize_distributed()  # multi-host job (env vars present) only; before any backend use
+    args, config, preset_name, out = resolve(argv)
+    num_devices = _check_devices(args, config)
+    run_lock = _claim_run_dir(args, out)  # noqa: F841 - held (locked) until the process ends
+
+    os.makedirs(out, exist_ok=True)
+    env = build_env(config)
+    dist = make_sharded_train(config, env, make_mesh(num_devices))  # jitted, with shardings
+    init, run_chunk = dist.init, dist.run_chunk
+    key = seed_key(config)
+    ckpt = Checkpointer(os.path.join(out, "checkpoints"), config.checkpoint_every, config.keep_checkpoints)
+    config_json = {"preset": preset_name, "config": config.to_dict()}
+
+    t_compile = time.time()
+    if args.resume:
+        state, _, meta = _restore_intact(ckpt, dist.abstract_state(key), out)  # onto this mesh
+        state = dist.place(state)
+        chunk, wall_offset = int(meta["chunk"]), float(meta["wall_time"])
+        print(f"train.py: resuming {out} from chunk {chunk}", flush=True)
+    else:
+        state = init(key)
+        chunk, wall_offset = 0, 0.0
+    write_json(os.path.join(out, "config.json"), config_json)
+    with Ticker("train.py: compiling the training chunk (XLA; 10-60 s on a CPU)"):
+        compiled = run_chunk.lower(state).compile()
+    compile_s = time.time() - t_compile
+    print(f"train.py: {config.algo} on {config.task} ({config.backend}), preset {preset_name}, "
+          f"{config.num_envs} envs x {config.num_seeds} seed(s); compiled in {compile_s:.1f} s; "
+          f"run dir {out}", flush=True)
+    print(f"train.py: {describe(dist)}", flush=True)
+
+    writer = MetricsWriter(out, tensorboard=not args.no_tensorboard,
+                           resume_from_chunk=chunk if args.resume else None)
+    if writer.note:
+        print(f"train.py: {writer.note}", flush=True)
+    steps_per_chunk = config.steps_per_chunk * config.num_envs * config.num_seeds
+
+    def episodes_done(row) -> int:
+        e = row["episodes"]
+        return min(e) if isinstance(e, list) else e
+
+    row = None
+    done_episodes = int(jax.device_get(state.counters.episodes).min())
+    progress = Progress(config.total_episodes, initial=min(done_episodes, config.total_episodes),
+                        enabled=not args.no_progress)
+    start = time.time()
+    term = TermSignal("train.py").install()
+    diverged = None
+    try:
+        def out_of_time() -> bool:
+            return args.max_seconds is not None and time.time() - start >= args.max_seconds
+
+        while (done_episodes < config.total_episodes and not out_of_time() and not term.requested
+               and (args.max_chunks is None or chunk < args.max_chunks)):
+            t0 = time.time()
+            last_finite = state, row, chunk  # the chunk's input: no extra device memory held
+            state, metrics = compiled(state)
+            row = chunk_row(metrics, config.num_envs)  # blocks until the chunk is done
+            dt = time.time() - t0
+            chunk += 1
+            row = {"chunk": chunk, "wall_time": wall_offset + time.time() - start,
+                   "env_steps_per_sec": steps_per_chunk / dt, **row}
+            writer.write(row)
+            progress.update(row)
+            done_episodes = episodes_done(row)
+            diverged = nonfinite_report(row)
+            if diverged:  # keep the last finite state for the final save below
+                state, row, chunk = last_finite
+                break
+            ckpt.save(chunk, state, config_json, {"chunk": chunk, "wall_time": row["wall_time"]})
+    finally:
+        progress.close()
+        if row is not None:
+            ckpt.save(chunk, state, config_json, {"chunk": chunk, "wall_time": row["wall_time"]},
+                      force=True)
+        ckpt.close()
+        writer.close()
+        term.uninstall()  # after the save: a SIGTERM during it must not kill it half-way
+
+    if diverged:
+        saved = f"step {chunk}" if chunk > 0 else "none"  # saved above, or the step resumed from
+        sys.stderr.write(f"train.py: error: {diverged}: stopped. Last finite checkpoint: {saved} in "
+                         f"{out}/checkpoints (--resume would repeat the same computation: start a new "
+                         "run with lower learning rates or other settings)\n")
+        return 1
+
+    rows = read_metrics(out)
+    print(f"train.py: {summary(rows)}", flush=True)
+    print(f"train.py: wrote {out}/config.json, {out}/metrics.jsonl, {out}/checkpoints/", flush=True)
+    if term.requested:
+        print(f"train.py: stopped by SIGTERM after chunk {chunk}; continue with: python train.py "
+              f"--out {out} --resume", flush=True)
+    default_run = args.preset is None and not args.resume and preset_name == DEFAULT_CPU_PRESET
+    if default_run:
+        print("train.py: full paper run on a GPU: python train.py --preset paper "
+              f"--algo {config.algo} --task {config.task} --out runs/{config.algo}_{config.task}",
+              flush=True)
+    print(outcome_line(rows, out, default_run), flush=True)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
