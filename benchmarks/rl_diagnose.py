@@ -21,9 +21,10 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from mjx_assembly.algorithms import layout_for_env, make_model
+from mjx_assembly.agents.algorithms import layout_for_env, make_model
+from mjx_assembly.train.config import preset
+from mjx_assembly.train.trainer import build_env, make_train, seed_key
 from rl_sweep import parse_variant
-from mjx_assembly.training import build_env, make_train, preset, seed_key
 
 
 def rollout(env, policy, actor_params, difficulty: float, trials: int, steps: int, seed: int = 0):
