@@ -72,6 +72,19 @@ def _part(module: str) -> str:
     return "base" if len(parts) == 2 else parts[1]
 
 
+def test_every_import_names_a_module_of_this_tree():
+    """An editable install can answer a name this tree no longer has from another checkout's
+    files: only the walk of the sources sees such a stale import."""
+    files = {**MODULES, "train.py": os.path.join(ROOT, "train.py"), "eval.py": os.path.join(ROOT, "eval.py")}
+    for folder in ("tests", "benchmarks"):
+        for name in os.listdir(os.path.join(ROOT, folder)):
+            if name.endswith(".py"):
+                files[f"{folder}/{name}"] = os.path.join(ROOT, folder, name)
+    missing = sorted(f"{where} -> {target}" for where, path in files.items()
+                     for target in _imports(path) if target not in MODULES)
+    assert not missing, "imports of modules that do not exist:\n" + "\n".join(missing)
+
+
 def test_every_module_is_in_a_known_part():
     assert {_part(m) for m in MODULES} <= set(ALLOWED) | {"entry"}
     # The parts' own __init__ files are docstrings: importing one submodule loads nothing else.

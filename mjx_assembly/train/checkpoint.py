@@ -26,7 +26,7 @@ import jax.numpy as jnp
 import numpy as np
 import orbax.checkpoint as ocp
 
-from mjx_assembly.types import LearnerState
+from mjx_assembly.agents.types import LearnerState
 
 # Subtrees of the learner state that hold network parameters and optimizer moments: these must be
 # finite in a checkpoint worth resuming (the replay and env states may hold NaN legitimately).
