@@ -74,7 +74,7 @@ def bench(task: str, num_envs: int, steps: int, repeats: int) -> dict:
             action = jax.random.uniform(k, (num_envs, 6), minval=-1.0, maxval=1.0)
             new = jnp.clip(prev + action * env.config.max_joint_step, lower, upper)
             # The env's own servo ramp and substeps, without anything else of its step.
-            return (jax.vmap(env._physics)(d, prev, new), new), None
+            return (jax.vmap(lambda *a: env._physics(*a)[0])(d, prev, new), new), None
         (data, target), _ = jax.lax.scan(env_step, (data, target), jax.random.split(key, steps))
         return data
 

@@ -27,7 +27,7 @@ def main() -> None:
     data, target = state.data, state.info["target"]
     lower, upper = env.joint_range[:, 0], env.joint_range[:, 1]
     step = jax.jit(jax.vmap(env.step))
-    physics = jax.jit(jax.vmap(full_float32(env._physics)))
+    physics = jax.jit(jax.vmap(full_float32(lambda d, a, b: env._physics(d, a, b)[0])))
     worst = 0.0
     for key in jax.random.split(jax.random.PRNGKey(1), args.steps):  # env_throughput's actions
         action = jax.random.uniform(key, (args.envs, 6), minval=-1.0, maxval=1.0)

@@ -12,6 +12,7 @@ import ast
 import dataclasses
 import functools
 import inspect
+import json
 import re
 import sys
 import textwrap
@@ -101,3 +102,21 @@ def field_flags(cls: type, exclude: tuple[str, ...] = ()) -> list[FieldFlag]:
             help_text += " (0 or 1)"
         flags.append(FieldFlag(flag_name(f.name), f.name, typ, choices, help_text))
     return flags
+
+
+def parse_assignments(parser: OneLineParser, items: list[str], flag: str) -> tuple[tuple[str, object], ...]:
+    """``FIELD=VALUE`` items (a repeatable flag such as ``--env``) as ``((field, value), ...)``,
+    values parsed as JSON (lists become tuples), else kept as text."""
+    out = []
+    for item in items:
+        if "=" not in item:
+            parser.error(f"{flag} expects FIELD=VALUE, got {item!r}")
+        key, text = item.split("=", 1)
+        # Python spellings too: --env obs_joint_angles=False must not become the truthy "False".
+        python_literals = {"True": True, "False": False, "None": None}
+        try:
+            value = python_literals[text] if text in python_literals else json.loads(text)
+        except json.JSONDecodeError:
+            value = text
+        out.append((key.strip(), tuple(value) if isinstance(value, list) else value))
+    return tuple(out)

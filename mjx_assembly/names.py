@@ -36,8 +36,9 @@ REWARD_PARTS = ("r_L", "r_z", "r_in", "in_virtual_space")
 ALGO_DISPLAY = {"dmddpg": "DMDDPG", "maddpg": "MADDPG", "ddpg": "DDPG"}
 """``algo`` → display name."""
 
-POLICY_DISPLAY = {**ALGO_DISPLAY, "expert": "Expert"}
-"""Display names of everything eval.py evaluates: the algorithms and the scripted expert."""
+POLICY_DISPLAY = {**ALGO_DISPLAY, "expert": "Expert", "search": "Expert + F/T search"}
+"""Display names of everything eval.py evaluates: the algorithms, the scripted expert and the
+expert with its force-guided search (``env.search``)."""
 
 PAPER_TABLE_NAMES = {"dmddpg": "DE-MADDPG"}
 """Where the paper's tables name an algorithm otherwise."""

@@ -10,6 +10,13 @@ Examples:
     python eval.py --checkpoint runs/ddpg runs/maddpg runs/dmddpg --experiment all   # Table 6
     python eval.py --policy expert --task both --trials 8 --backend kinematic
     python eval.py --checkpoint runs/dmddpg_square --trials 100 --video rollout.gif
+    python eval.py --policy expert search --pose-error-mm 1 --trials 8     # hole 1 mm off
+    python eval.py --checkpoint runs/dmddpg_square --policy checkpoint expert search --robustness
+
+--pose-error-mm X / --pose-error-deg Y move the physical hole off the pose the policies are told by
+exactly X mm sideways and Y degrees of axis tilt, in a direction drawn per trial. --robustness runs
+the grid of such errors (lateral 0, 0.25, 0.5, 1, 2 mm; angular 0, 0.5, 1, 2 deg) for every policy
+and writes the robustness table instead of Table 4.
 
 Writes OUT/eval.json (every figure, with the env config and checkpoint it came from), OUT/eval.md
 (the tables in markdown) and OUT/trials.csv (one row per trial). OUT defaults to a new folder
@@ -27,11 +34,12 @@ import time
 
 import numpy as np
 
-from mjx_assembly.cli_fields import OneLineParser
+from mjx_assembly.cli_fields import OneLineParser, parse_assignments
 from mjx_assembly.env.assembly import make_env
 from mjx_assembly.env.config import ConfigError, EnvConfig
 from mjx_assembly.eval.config import EvalConfig, EvalError, eval_env_config
-from mjx_assembly.eval.policies import expert_policy, load_run
+from mjx_assembly.eval import robustness
+from mjx_assembly.eval.policies import expert_policy, load_run, search_policy
 from mjx_assembly.eval.rollout import compile_rollout, evaluate_policy
 from mjx_assembly.eval.statistics import summarize
 from mjx_assembly.eval.tables import report_text
@@ -48,9 +56,10 @@ def build_parser() -> OneLineParser:
                       formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--checkpoint", nargs="+", default=[], metavar="RUN_DIR",
                    help="train.py run directories (config.json + checkpoints/); one column group each")
-    p.add_argument("--policy", nargs="+", choices=("checkpoint", "expert"), default=None,
-                   help="what to evaluate: the checkpoints' actors, the scripted expert, or both "
-                        "(default: checkpoint with --checkpoint, else expert)")
+    p.add_argument("--policy", nargs="+", choices=("checkpoint", "expert", "search"), default=None,
+                   help="what to evaluate: the checkpoints' actors, the scripted expert, the expert "
+                        "with a force-guided search at the hole, or several (default: checkpoint "
+                        "with --checkpoint, else expert)")
     p.add_argument("--step", type=int, default=None, help="checkpoint step to load (default: latest)")
     p.add_argument("--trials", type=int, default=500, help="trials per policy, task and experiment "
                    "(Sec 4.4: 500; Sec 5.3: 100)")
@@ -67,6 +76,22 @@ def build_parser() -> OneLineParser:
                    help="with a --num-seeds run, evaluate only this seed (default: all, pooled)")
     p.add_argument("--batch-trials", type=int, default=None, help="trials per device batch (memory)")
     p.add_argument("--chunk-steps", type=int, default=25, help="env steps per jitted scan")
+    p.add_argument("--pose-error-mm", type=float, default=0.0, metavar="X",
+                   help="physical hole X mm off the observed pose, sideways, direction drawn per trial")
+    p.add_argument("--pose-error-deg", type=float, default=0.0, metavar="Y",
+                   help="physical hole axis tilted Y degrees off the observed one, about an axis "
+                        "drawn per trial")
+    p.add_argument("--robustness", nargs="?", const="cross", choices=("cross", "full"), default=None,
+                   help="run the grid of pose errors for every policy: each lateral size with 0 deg "
+                        "and each angular size with 0 mm (cross, the default), or every combination "
+                        "(full); --trials per cell")
+    p.add_argument("--robustness-mm", default=None, metavar="LIST",
+                   help="lateral sizes of the grid, mm, comma-separated (default 0,0.25,0.5,1,2)")
+    p.add_argument("--robustness-deg", default=None, metavar="LIST",
+                   help="angular sizes of the grid, degrees, comma-separated (default 0,0.5,1,2)")
+    p.add_argument("--env", action="append", default=[], metavar="FIELD=VALUE",
+                   help="set an EnvConfig field for every policy after the test conditions, e.g. "
+                        "--env admittance=true --env hole_chamfer=0.001 (repeatable; JSON values)")
     p.add_argument("--train-conditions", action="store_true",
                    help="keep the run's start pose noise and tilt/yaw randomization instead of the "
                         "paper's test conditions")
@@ -98,6 +123,31 @@ def _check_args(parser: OneLineParser, args) -> None:
             parser.error(f"--{name.replace('_', '-')} must be >= 1, got {value}")
     if args.video is not None and os.path.splitext(args.video)[1].lower() not in (".gif", ".mp4"):
         parser.error(f"--video must end in .gif or .mp4, got {args.video!r}")
+    for name in ("pose_error_mm", "pose_error_deg"):
+        if not 0.0 <= getattr(args, name) < float("inf"):
+            parser.error(f"--{name.replace('_', '-')} must be a finite number >= 0, got {getattr(args, name)}")
+    args.env = parse_assignments(parser, args.env, "--env")
+    if args.robustness is None:
+        for name in ("robustness_mm", "robustness_deg"):
+            if getattr(args, name) is not None:
+                parser.error(f"--{name.replace('_', '-')} needs --robustness")
+        return
+    if args.pose_error_mm or args.pose_error_deg:
+        parser.error("--robustness runs its own pose errors; leave out --pose-error-mm/--pose-error-deg")
+    if args.video:
+        parser.error("--video shows one condition: use it with --pose-error-mm/--pose-error-deg, "
+                     "not --robustness")
+    if args.experiment == "all":
+        parser.error("--robustness runs one experiment at a time (--experiment 1, 2, 3 or 4)")
+    for name, default in (("robustness_mm", robustness.LATERAL_MM), ("robustness_deg", robustness.ANGULAR_DEG)):
+        text = getattr(args, name)
+        try:
+            sizes = default if text is None else tuple(float(x) for x in text.split(","))
+        except ValueError:
+            parser.error(f"--{name.replace('_', '-')} needs comma-separated numbers, got {text!r}")
+        if any(not 0.0 <= x < float("inf") for x in sizes):
+            parser.error(f"--{name.replace('_', '-')} sizes must be finite and >= 0, got {text!r}")
+        setattr(args, name, sizes)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -134,34 +184,65 @@ def main(argv: list[str] | None = None) -> int:
 
     results, trial_table, video_job = [], [], None
     t_start = time.time()
+    if args.robustness:
+        cells = robustness.grid_cells(args.robustness_mm, args.robustness_deg,
+                                      full=args.robustness == "full")
+
     for job in jobs:
         for task in job["tasks"]:
             # One env and one compiled rollout per policy serve every experiment of this task: the
-            # experiments differ only in the hole poses drawn (eval.rollout.reset_inputs).
+            # experiments differ only in the hole poses drawn (eval.rollout.reset_inputs), and every
+            # cell of a robustness grid: its pose error sizes are inputs of the rollout.
             rollout_env, compiled = None, {}
             for e in experiments:
                 try:
                     env_cfg = eval_env_config(job["base"], e, task=task,
                                                  paper_conditions=eval_config.paper_conditions)
-                    env = make_env(env_cfg.task, config=env_cfg)
-                except ConfigError as err:
+                    env_cfg = env_cfg.replace(**dict(args.env))
+                    if args.robustness:
+                        run_cfg = robustness.grid_env_config(env_cfg, cells)
+                    else:
+                        env_cfg = run_cfg = _with_pose_error(env_cfg, args)
+                    env = make_env(run_cfg.task, config=run_cfg)
+                except (ConfigError, TypeError) as err:
                     sys.stderr.write(f"eval.py: error: {job['label']}: {err}\n")
                     return 2
                 if rollout_env is None:
                     rollout_env = env
                 t0 = time.time()
+                label = f"eval.py: {job['label']} on {task}, experiment {e}"
+                base = {"label": job["label"], "policy": job["kind"], "run": job["run_dir"],
+                        "checkpoint_step": job["step"], "task": task, "experiment": e,
+                        "train_config": job["train_config"], "seeds": job["seeds"]}
+                if args.robustness:
+                    sizes, cell = robustness.trial_sizes(cells, eval_config.trials)
+                    grid = dataclasses.replace(eval_config, trials=len(sizes))
+                    records, policy = _evaluate(job, rollout_env, env, grid, compiled,
+                                                progress=f"{label}, {len(cells)} pose errors",
+                                                pose_error=sizes if run_cfg.pose_uncertain else None)
+                    cell = np.tile(cell, len(records["success"]) // len(cell))  # seeds pooled
+                    per_cell = robustness.split_records(records, cell, len(cells))
+                    for (mm, deg), rec in zip(cells, per_cell):
+                        cell_cfg = robustness.with_pose_error(env_cfg, mm, deg)
+                        result = {**base, "pose_error_mm": mm, "pose_error_deg": deg,
+                                  "summary": summarize(rec, env_cfg.control_dt),
+                                  "env_config": config_dict(cell_cfg)}
+                        results.append(result)
+                        trial_table += trial_rows(result, rec, env_cfg.control_dt)
+                    print(f"{label}: {len(cells)} pose errors x {eval_config.trials} trials, "
+                          f"{int(records['success'].sum())}/{len(records['success'])} succeeded "
+                          f"({time.time() - t0:.1f} s)", flush=True)
+                    continue
                 records, policy = _evaluate(job, rollout_env, env, eval_config, compiled,
-                                            progress=f"eval.py: {job['label']} on {task}, experiment {e}")
+                                            progress=label)
                 summary = summarize(records, env_cfg.control_dt)
-                result = {"label": job["label"], "policy": job["kind"], "run": job["run_dir"],
-                          "checkpoint_step": job["step"], "task": task, "experiment": e,
-                          "summary": summary, "env_config": config_dict(env_cfg),
-                          "train_config": job["train_config"], "seeds": job["seeds"],
+                result = {**base, "summary": summary, "env_config": config_dict(env_cfg),
                           "wall_time_s": round(time.time() - t0, 2)}
+                if args.pose_error_mm or args.pose_error_deg:
+                    result.update(pose_error_mm=args.pose_error_mm, pose_error_deg=args.pose_error_deg)
                 results.append(result)
                 trial_table += trial_rows(result, records, env_cfg.control_dt)
-                print(f"eval.py: {job['label']} on {task}, experiment {e}: "
-                      f"{summary['successes']}/{summary['trials']} succeeded "
+                print(f"{label}: {summary['successes']}/{summary['trials']} succeeded "
                       f"({time.time() - t0:.1f} s)", flush=True)
                 if video_job is None:  # the video rolls out its own env of this experiment
                     video_job = (env, policy, job["label"], task, e)
@@ -169,6 +250,14 @@ def main(argv: list[str] | None = None) -> int:
     meta = {"command": "python eval.py " + " ".join(argv if argv is not None else sys.argv[1:]),
             "eval_config": dataclasses.asdict(eval_config), "experiments": experiments,
             "wall_time_s": round(time.time() - t_start, 2)}
+    if args.robustness:
+        meta["robustness_cells"] = cells
+        paths = write_outputs(out_dir, results, trial_table, meta, experiments,
+                              markdown=robustness.report_markdown(results))
+        print()
+        print(robustness.report_text(results))
+        print(f"\neval.py: wrote {paths['eval.json']}, {paths['eval.md']}, {paths['trials.csv']}")
+        return 0
     table6 = args.experiment is not None  # the Table 6 layout is asked for with --experiment
     paths = write_outputs(out_dir, results, trial_table, meta, experiments, with_table6=table6)
     print()
@@ -221,8 +310,10 @@ def _plan(args) -> list[dict]:
         jobs.append({"kind": "checkpoint", "label": label, "run": run, "run_dir": run.run_dir,
                      "step": run.step, "base": base, "tasks": tasks, "seeds": seeds,
                      "train_config": run.train_config.to_dict()})
-    if "expert" in args.policy:
-        if loaded:  # test the expert on the same env settings as the first run
+    for kind in ("expert", "search"):
+        if kind not in args.policy:
+            continue
+        if loaded:  # test the scripted policies on the same env settings as the first run
             base = jobs[0]["base"]
             tasks = _tasks(args.task, base.task)
             if args.task is None:
@@ -232,10 +323,17 @@ def _plan(args) -> list[dict]:
             if args.max_steps:
                 base = base.replace(max_episode_steps=args.max_steps)
             tasks = _tasks(args.task, "square")
-        jobs.append({"kind": "expert", "label": display_name("expert"), "run": None,
+        jobs.append({"kind": kind, "label": display_name(kind), "run": None,
                      "run_dir": None, "step": None, "base": base, "tasks": tasks, "seeds": [0],
                      "train_config": None})
     return jobs
+
+
+def _with_pose_error(env_cfg, args):
+    """The env config of a plain evaluation at --pose-error-mm / --pose-error-deg (if given)."""
+    if not (args.pose_error_mm or args.pose_error_deg):
+        return env_cfg
+    return robustness.with_pose_error(env_cfg, args.pose_error_mm, args.pose_error_deg)
 
 
 def _tasks(requested: str | None, own: str) -> list[str]:
@@ -244,21 +342,25 @@ def _tasks(requested: str | None, own: str) -> list[str]:
     return ["round", "square"] if requested == "both" else [requested]
 
 
-def _evaluate(job: dict, env, hole_env, eval_config, compiled: dict, progress: str | None = None):
-    """Records of one job: the expert, or each seed of a run (pooled, seed-tagged), rolled out on
-    ``env`` with hole poses from ``hole_env``'s experiment. ``compiled`` caches, per seed, the
-    policy and its compiled rollout on ``env`` for the next experiment. ``progress``: the label of
-    a compile line and progress bar."""
+def _evaluate(job: dict, env, hole_env, eval_config, compiled: dict, progress: str | None = None,
+              pose_error=None):
+    """Records of one job: a scripted policy (expert, search), or each seed of a run (pooled,
+    seed-tagged), rolled out on ``env`` with hole poses from ``hole_env``'s experiment.
+    ``compiled`` caches, per seed, the policy and its compiled rollout on ``env`` for the next
+    experiment. ``progress``: the label of a compile line and progress bar. ``pose_error``:
+    per-trial pose error sizes (a robustness grid)."""
+    scripted = {"expert": expert_policy, "search": search_policy}
+
     def run(seed):
         if seed not in compiled:
-            policy = expert_policy(env) if seed is None else job["run"].policy(seed)
+            policy = scripted[job["kind"]](env) if seed is None else job["run"].policy(seed)
             compiled[seed] = policy, compile_rollout(env, policy, eval_config)
         policy, rollout = compiled[seed]
         label = progress if seed is None or len(job["seeds"]) == 1 else f"{progress}, seed {seed}"
         return evaluate_policy(env, policy, eval_config, hole_env=hole_env, compiled=rollout,
-                                  progress=label), policy
+                                  progress=label, pose_error=pose_error), policy
 
-    if job["kind"] == "expert":
+    if job["kind"] in scripted:
         return run(None)
     parts, first = [], None
     for s in job["seeds"]:

@@ -12,14 +12,13 @@ if tensorboardX is installed, RUN_DIR/tensorboard/.
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import sys
 import time
 
 import jax
 
-from mjx_assembly.cli_fields import OneLineParser, field_flags
+from mjx_assembly.cli_fields import OneLineParser, field_flags, parse_assignments
 from mjx_assembly.console import Ticker
 from mjx_assembly.env.config import ConfigError
 from mjx_assembly.train.checkpoint import CheckpointError, Checkpointer
@@ -85,22 +84,6 @@ def build_parser() -> OneLineParser:
     return p
 
 
-def _parse_env_overrides(parser: OneLineParser, items: list[str]) -> tuple[tuple[str, object], ...]:
-    out = []
-    for item in items:
-        if "=" not in item:
-            parser.error(f"--env expects FIELD=VALUE, got {item!r}")
-        key, text = item.split("=", 1)
-        # Python spellings too: --env obs_joint_angles=False must not become the truthy "False".
-        python_literals = {"True": True, "False": False, "None": None}
-        try:
-            value = python_literals[text] if text in python_literals else json.loads(text)
-        except json.JSONDecodeError:
-            value = text
-        out.append((key.strip(), tuple(value) if isinstance(value, list) else value))
-    return tuple(out)
-
-
 def _name_flag(message: str, given: dict) -> str:
     """Point a config error at the flag that sets the field it names."""
     flags = [flag for flag, (field, _, _) in CONFIG_FLAGS.items() if message.startswith(field + " ")]
@@ -122,7 +105,7 @@ def resolve(argv: list[str] | None = None):
     given = {field: getattr(args, field) for _, (field, _, _) in CONFIG_FLAGS.items()
              if getattr(args, field) is not None}
     if args.env:
-        given["env_overrides"] = _parse_env_overrides(parser, args.env)
+        given["env_overrides"] = parse_assignments(parser, args.env, "--env")
     if args.max_chunks is not None and args.max_chunks < 1:
         parser.error(f"--max-chunks must be >= 1, got {args.max_chunks}")
     if args.max_seconds is not None and not args.max_seconds > 0:

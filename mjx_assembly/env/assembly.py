@@ -28,7 +28,7 @@ from mjx_assembly._quiet import quiet_mjx_import
 with quiet_mjx_import():
     from mujoco import mjx
 
-from mjx_assembly.env import kinematics, rewards, scene
+from mjx_assembly.env import compliance, kinematics, rewards, scene, uncertainty
 from mjx_assembly.env.config import EnvConfig
 from mjx_assembly.names import REWARD_PARTS, REWARD_TERMS
 
@@ -96,6 +96,8 @@ class AssemblyEnv:
         self._shaft_body = m.body("shaft").id
         self._shaft_root = int(m.body_rootid[self._shaft_body])
         self._ft_site = m.site("ft_sensor").id
+        self._tip_site = m.site("shaft_tip").id
+        self._contact_geoms = np.flatnonzero((m.geom_contype > 0) | (m.geom_conaffinity > 0))
         force_id, torque_id = m.sensor("ft_force").id, m.sensor("ft_torque").id
         self._ft_adr = np.concatenate([
             m.sensor_adr[force_id] + np.arange(3), m.sensor_adr[torque_id] + np.arange(3)])
@@ -146,6 +148,12 @@ class AssemblyEnv:
         if self.config.obs_relative_pose:
             fields += [("tip_in_hole", 3, 0), ("tip_in_hole_fine", 3, 0),
                        ("rotation_error", 3, 1), ("rotation_error_fine", 3, 1)]
+        if self.config.obs_wrench:
+            fields.append(("wrench", 6, -1))
+        if self.config.obs_wrench_rate:
+            fields.append(("wrench_rate", 6, -1))
+        if self.config.obs_wrench_history:
+            fields.append(("wrench_history", 6 * self.config.obs_wrench_history, -1))
         layout, agents, start = {}, ([], []), 0
         for name, size, owner in fields:
             idx = np.arange(start, start + size)
@@ -158,7 +166,10 @@ class AssemblyEnv:
         self.agent_obs_indices = tuple(np.array(a, dtype=np.int32) for a in agents)
 
     def _observe(self, qpos: jax.Array, hole_pos: jax.Array, hole_rot: jax.Array,
-                 tip_pos: jax.Array, tip_rot: jax.Array, geo: rewards.Geometry) -> jax.Array:
+                 tip_pos: jax.Array, tip_rot: jax.Array, geo: rewards.Geometry,
+                 readings: jax.Array | None = None) -> jax.Array:
+        """S of the observed hole pose (``hole_pos``, ``hole_rot``, ``geo`` measured from it);
+        ``readings`` the sensor's rows (``info['ft_readings']``) when the wrench is observed."""
         parts = [hole_pos, tip_pos, geo.depth[None], geo.quat_hole, geo.quat_tip]
         if self.config.obs_joint_angles:
             parts.append(qpos)
@@ -168,6 +179,15 @@ class AssemblyEnv:
             rot_err = hole_rot.T @ kinematics.rotation_error_vector(tip_rot, hole_rot)
             parts += [geo.tip_in_hole, jnp.tanh(geo.tip_in_hole / self.config.obs_fine_position),
                       rot_err, jnp.tanh(rot_err / self.config.obs_fine_angle)]
+        c = self.config
+        if c.obs_wrench or c.obs_wrench_rate or c.obs_wrench_history:
+            scaled = readings / jnp.asarray(uncertainty.reading_scale(c))
+            if c.obs_wrench:
+                parts.append(scaled[0])
+            if c.obs_wrench_rate:
+                parts.append(scaled[0] - scaled[1])  # = rate / limit: scale is limit·ΔT
+            if c.obs_wrench_history:
+                parts.append(scaled[1:1 + c.obs_wrench_history].reshape(-1))
         return jnp.concatenate(parts).astype(jnp.float32)
 
     # ------------------------------------------------------------------ reset
@@ -197,18 +217,36 @@ class AssemblyEnv:
 
     @full_float32
     def reset_with_hole(self, key: jax.Array, hole_pos: jax.Array, hole_quat: jax.Array,
-                        difficulty: jax.Array | None = None, paper_prob: jax.Array | None = None
-                        ) -> State:
+                        difficulty: jax.Array | None = None, paper_prob: jax.Array | None = None,
+                        pose_error: jax.Array | None = None) -> State:
         """Reset with a given hole pose, so one compiled env can run any experiment's poses.
 
-        ``difficulty`` and ``paper_prob`` set the start-state curriculum (``start_curriculum``;
-        defaults 0 and ``curriculum_paper_prob``); they stay in ``State.info`` across auto-resets,
-        where the trainer changes them."""
+        ``hole_pos`` / ``hole_quat`` are the pose the controller is told; with ``hole_*_error``
+        the physical hole is that pose moved by a drawn error of the magnitudes ``pose_error``
+        (lateral m, axial m, tilt rad, yaw rad; default the config's), so one compiled env serves
+        every error size. ``difficulty`` and ``paper_prob`` set the start-state curriculum
+        (``start_curriculum``; defaults 0 and ``curriculum_paper_prob``). All three stay in
+        ``State.info`` across auto-resets, where the trainer may change them."""
         c = self.config
         key, k_start = jax.random.split(key)
-        hole_pos = jnp.asarray(hole_pos, jnp.float32)
+        obs_hole_pos = hole_pos = jnp.asarray(hole_pos, jnp.float32)
         hole_quat = jnp.asarray(hole_quat, jnp.float32)
-        hole_rot = kinematics.quaternion_to_rotation(hole_quat)
+        obs_hole_rot = hole_rot = kinematics.quaternion_to_rotation(hole_quat)
+        extra = {}
+        if c.pose_uncertain:
+            magnitudes = (jnp.asarray(uncertainty.pose_error_magnitudes(c)) if pose_error is None
+                          else jnp.asarray(pose_error, jnp.float32))
+            # fold_in, not another split: the key stream of everything else stays as it was.
+            error = uncertainty.draw_pose_error(jax.random.fold_in(k_start, 2), magnitudes,
+                                                c.pose_error_distribution)
+            hole_pos, hole_quat = uncertainty.physical_hole(obs_hole_pos, hole_quat, error)
+            hole_rot = kinematics.quaternion_to_rotation(hole_quat)
+            extra.update(obs_hole_pos=obs_hole_pos, obs_hole_rot=obs_hole_rot, pose_error=magnitudes,
+                         hole_error=error)
+        if c.randomizes_physics:
+            extra.update(uncertainty.draw_physics(jax.random.fold_in(k_start, 3), c))
+        if c.admittance:
+            extra["compliance"] = jnp.zeros(6, jnp.float32)
         qpos = jnp.asarray(self._start_qpos)
         if c.start_noise > 0:
             noise = jax.random.uniform(k_start, (6,), minval=-1.0, maxval=1.0) * c.start_noise
@@ -228,13 +266,22 @@ class AssemblyEnv:
         data = self._reset_data(qpos, hole_pos, hole_quat)
         tip_pos, tip_rot = kinematics.tip_pose(qpos)
         geo = rewards.geometry(tip_pos, tip_rot, hole_pos, hole_rot, self.config)
-        obs = self._observe(qpos, hole_pos, hole_rot, tip_pos, tip_rot, geo)
+        geo_obs = (rewards.geometry(tip_pos, tip_rot, obs_hole_pos, obs_hole_rot, c)
+                   if c.pose_uncertain else geo)
+        ft = self.sensed_wrench(data)
+        readings = None
+        if c.keeps_ft_reading:
+            first = uncertainty.noisy_reading(jax.random.fold_in(k_start, 4), ft, c)
+            # No earlier reading exists: the history starts as the first one, a rate of zero.
+            readings = jnp.tile(first[None], (uncertainty.readings_depth(c), 1))
+            extra["ft_readings"] = readings
+        obs = self._observe(qpos, obs_hole_pos, obs_hole_rot, tip_pos, tip_rot, geo_obs, readings)
         zero = jnp.zeros((), jnp.float32)
         info = {
             "rng": key,
             "step": jnp.zeros((), jnp.int32),
             "target": qpos,
-            "prev_ft": self.sensed_wrench(data),
+            "prev_ft": ft,
             "hole_pos": hole_pos,
             "hole_rot": hole_rot,
             "prev_potential": rewards.potential(geo, self.config).astype(jnp.float32),
@@ -244,6 +291,7 @@ class AssemblyEnv:
             "truncated": zero,
             "local_rewards": jnp.zeros(2, jnp.float32),
             **curriculum,
+            **extra,
         }
         return State(data=data, obs=obs, reward=zero, done=zero, metrics=self._zero_metrics(),
                      info=info)
@@ -299,6 +347,30 @@ class AssemblyEnv:
                 data = mjx.forward(self.mjx_model, data)
         return data
 
+    def control_hole(self, state: State) -> tuple[jax.Array, jax.Array]:
+        """(P_G, R_G) of the hole as the controller is told it: the frame of the observation, of
+        Cartesian actions and of the scripted controllers. The physical hole is
+        ``state.info['hole_pos']`` / ``['hole_rot']``; they differ only with ``hole_*_error``."""
+        if self.config.pose_uncertain:
+            return state.info["obs_hole_pos"], state.info["obs_hole_rot"]
+        return state.info["hole_pos"], state.info["hole_rot"]
+
+    def joint_angles(self, state: State) -> jax.Array:
+        """The six measured joint angles (encoders), rad."""
+        qpos = state.data.qpos
+        return qpos[self._qpos_adr] if self.config.backend == "mjx" else qpos
+
+    def wrench_reading(self, state: State) -> tuple[jax.Array, jax.Array]:
+        """(reading [6], its change over the last step per second [6]) of the F/T sensor as a
+        controller sees it (noise included), sensor frame, payload compensated. Without kept
+        readings (no noise, no wrench observed) the change is known only as the largest force and
+        moment rates of the step, returned on every force and every moment axis."""
+        if self.config.keeps_ft_reading:
+            rows = state.info["ft_readings"]
+            return rows[0], (rows[0] - rows[1]) / self.config.control_dt
+        rates = jnp.stack([state.metrics["force_rate"]] * 3 + [state.metrics["torque_rate"]] * 3)
+        return state.info["prev_ft"], rates
+
     @full_float32
     def sensed_wrench(self, data) -> jax.Array:
         """(F, M) at the sensor site in its frame, as the collision test sees it (Sec 5.1.2)."""
@@ -325,21 +397,45 @@ class AssemblyEnv:
         return {n: jnp.zeros((), jnp.float32) for n in names}
 
     # ------------------------------------------------------------------ step
-    def _physics(self, data, target_prev: jax.Array, target: jax.Array):
-        if self.config.backend == "kinematic":
-            return data.replace(qpos=target, qvel=(target - target_prev) / self.config.control_dt,
-                                time=data.time + self.config.control_dt)
-        n = self.config.substeps
+    def _physics(self, data, target_prev: jax.Array, target: jax.Array, info: dict | None = None):
+        """(data after one control step, the admittance offset after it or None); ``info`` holds
+        the episode's physics factors and admittance offset when those are configured."""
+        c = self.config
+        if c.backend == "kinematic":
+            return data.replace(qpos=target, qvel=(target - target_prev) / c.control_dt,
+                                time=data.time + c.control_dt), None
+        n = c.substeps
         ramp_steps = max(1, int(math.ceil(n * _RAMP_FRACTION)))
         fractions = jnp.minimum(jnp.arange(1, n + 1, dtype=jnp.float32) / ramp_steps, 1.0)
+        model = self.mjx_model
+        if c.randomizes_physics:
+            model = uncertainty.episode_model(model, info, self._contact_geoms, self._actuator_ids)
 
-        def substep(d, fraction):
-            ctrl = target_prev + fraction * (target - target_prev)
-            d = d.replace(ctrl=d.ctrl.at[self._actuator_ids].set(ctrl))
-            return mjx.step(self.mjx_model, d), None
+        if not c.admittance:
+            def substep(d, fraction):
+                ctrl = target_prev + fraction * (target - target_prev)
+                d = d.replace(ctrl=d.ctrl.at[self._actuator_ids].set(ctrl))
+                return mjx.step(model, d), None
 
-        data, _ = jax.lax.scan(substep, data, fractions)
-        return data
+            data, _ = jax.lax.scan(substep, data, fractions)
+            return data, None
+
+        # One Jacobian per control step: the offsets are millimetres, the map barely changes.
+        to_joints = compliance.joint_map(target, c.cartesian_damping)
+        update = compliance.make_update(c)
+
+        def compliant_substep(carry, fraction):
+            d, x_c = carry
+            ctrl = target_prev + fraction * (target - target_prev) + to_joints @ x_c
+            d = mjx.step(model, d.replace(ctrl=d.ctrl.at[self._actuator_ids].set(ctrl)))
+            impl = getattr(d, "_impl", d)
+            wrench = compliance.contact_wrench_at_tip(
+                impl.cfrc_ext[self._shaft_body], d.subtree_com[self._shaft_root],
+                d.site_xpos[self._tip_site])
+            return (d, update(x_c, wrench)), None
+
+        (data, x_c), _ = jax.lax.scan(compliant_substep, (data, info["compliance"]), fractions)
+        return data, x_c
 
     @full_float32
     def twist_per_action(self, target: jax.Array, hole_pos: jax.Array, hole_rot: jax.Array) -> jax.Array:
@@ -402,12 +498,12 @@ class AssemblyEnv:
         # Documented clip: non-finite entries become 0 (no motion), the rest is clipped to [-1, 1].
         action = jnp.clip(jnp.where(jnp.isfinite(action), action, 0.0), -1.0, 1.0)
         target_prev = state.info["target"]
-        target = jnp.clip(target_prev + self.joint_step_of(action, target_prev, state.info["hole_pos"],
-                                                           state.info["hole_rot"]),
+        ctl_pos, ctl_rot = self.control_hole(state)
+        target = jnp.clip(target_prev + self.joint_step_of(action, target_prev, ctl_pos, ctl_rot),
                           self.joint_range[:, 0], self.joint_range[:, 1])
         joint_step = target - target_prev
 
-        data = self._physics(state.data, target_prev, target)
+        data, x_c = self._physics(state.data, target_prev, target, state.info)
         qpos = data.qpos[self._qpos_adr] if c.backend == "mjx" else data.qpos
         qvel = data.qvel[self._qvel_adr] if c.backend == "mjx" else data.qvel
         ft = self.sensed_wrench(data)
@@ -439,7 +535,13 @@ class AssemblyEnv:
         terminated = success | collision | left
         truncated = (steps >= c.max_episode_steps) & ~terminated
         done = terminated | truncated
-        next_obs = self._observe(qpos_safe, hole_pos, hole_rot, tip_pos, tip_rot, geo)
+        readings = None
+        if c.keeps_ft_reading:
+            reading = uncertainty.noisy_reading(jax.random.fold_in(state.info["rng"], 5), ft_safe, c)
+            readings = jnp.concatenate([reading[None], state.info["ft_readings"][:-1]])
+        geo_obs = (rewards.geometry(tip_pos, tip_rot, ctl_pos, ctl_rot, c) if c.pose_uncertain
+                   else geo)
+        next_obs = self._observe(qpos_safe, ctl_pos, ctl_rot, tip_pos, tip_rot, geo_obs, readings)
         episode_return = state.info["episode_return"] + reward
 
         rate = jnp.abs(ft_safe - state.info["prev_ft"]) / c.control_dt
@@ -477,17 +579,19 @@ class AssemblyEnv:
             "truncated": f32(truncated),
             "local_rewards": local_rewards.astype(jnp.float32),
         })
+        if readings is not None:
+            info["ft_readings"] = readings
+        if x_c is not None:
+            info["compliance"] = jnp.where(blew_up | ~jnp.all(jnp.isfinite(x_c)), 0.0, x_c)
         stepped = State(data=data, obs=next_obs, reward=f32(reward), done=f32(done),
                         metrics=metrics, info=info)
         return self._auto_reset(stepped, done)
 
     def _auto_reset(self, state: State, done: jax.Array) -> State:
         rng, key = jax.random.split(state.info["rng"])
-        if self.config.start_curriculum:
-            fresh = self.reset_with_hole(*self.reset_inputs(key), difficulty=state.info["difficulty"],
-                                         paper_prob=state.info["paper_prob"])
-        else:
-            fresh = self.reset(key)
+        # What the trainer or the evaluation set per env lives on across episodes.
+        kept = {k: state.info[k] for k in ("difficulty", "paper_prob", "pose_error") if k in state.info}
+        fresh = self.reset_with_hole(*self.reset_inputs(key), **kept) if kept else self.reset(key)
         pick = lambda new, old: jnp.where(done, new, old)
         data = jax.tree.map(pick, fresh.data, state.data)
         keep = ("next_obs", "terminated", "truncated", "local_rewards")

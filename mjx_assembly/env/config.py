@@ -227,6 +227,85 @@ class EnvConfig:
     hole_yaw_range: float = 0.0
     """Half-range in rad of a uniform yaw of the hole about its own axis."""
 
+    # --- uncertainty: the hole the controller is told about vs the hole that is there ---
+    hole_lateral_error: float = 0.0
+    """Distance, m, between the observed and the physical hole entrance in the observed hole's
+    plane, in a direction drawn uniformly per episode. The physical hole (contacts, the success and
+    collision tests, the rewards) moves; the observation, the Cartesian action frame and the
+    scripted controllers keep the observed pose. A fixture or a camera locates a hole to about a
+    millimetre and a degree; 0 (default): the controller is told the exact pose, as in the paper."""
+
+    hole_axial_error: float = 0.0
+    """Offset, m, of the physical entrance along the observed hole axis, sign drawn per episode
+    (positive: the entrance lies higher than observed)."""
+
+    hole_tilt_error: float = 0.0
+    """Angle, rad, between the physical and the observed hole axis: a tilt about an axis in the
+    observed entrance plane drawn uniformly per episode, pivoting about the entrance centre."""
+
+    hole_yaw_error: float = 0.0
+    """Rotation, rad, of the physical hole about its own axis, sign drawn per episode (the round
+    hole cannot tell)."""
+
+    pose_error_distribution: Literal["fixed", "uniform"] = "fixed"
+    """'fixed': every episode's error has exactly the magnitudes above, in a random direction (the
+    condition of a robustness table). 'uniform': each magnitude is drawn from U(0, value) per
+    episode, a spread to train on."""
+
+    ft_noise_force: float = 0.0
+    """Std, N, of Gaussian white noise added to each force axis of every F/T reading the
+    observation and the controllers see. The collision test judges the noise-free contact wrench:
+    it stands for damage to the parts, which sensor noise does not cause."""
+
+    ft_noise_torque: float = 0.0
+    """Std, N·m, of the same noise on each moment axis."""
+
+    friction_range: float = 0.0
+    """MJX only: relative half-range r of a per-episode factor U(1 − r, 1 + r) on the sliding
+    friction of the shaft and of the hole (a contact uses the larger of the pair: the hole's 1.0,
+    against the shaft's 0.3). r < 1."""
+
+    servo_gain_range: float = 0.0
+    """MJX only: relative half-range r of a per-episode factor U(1 − r, 1 + r) on each position
+    servo's stiffness kp, drawn per joint (a real arm's gains are tuned per cell and drift with
+    load). r < 1."""
+
+    # --- force feedback in the observation (not in the paper; both agents read it) ---
+    obs_wrench: bool = False
+    """Append the wrist F/T reading (payload compensated, with ``ft_noise_*``) to the state, in the
+    sensor frame, force over F_max·ΔT and moment over M_max·ΔT (``force_rate_limit``,
+    ``torque_rate_limit``, ``control_dt``): 1 is the largest change the collision test lets through
+    in one step, so a reading of about 1 is one release away from a collision. Zeros on the
+    kinematic toy, which has no contact forces."""
+
+    obs_wrench_rate: bool = False
+    """Append the reading's per-axis change over the last step over F_max / M_max: 1 is the collision
+    test's limit."""
+
+    obs_wrench_history: int = 0
+    """Append this many earlier readings (most recent first, scaled as ``obs_wrench``)."""
+
+    # --- compliance and hole geometry (not in the paper; off by default) ---
+    admittance: bool = False
+    """MJX only: an admittance loop around the position servos, at every physics step: the servo
+    targets yield to the contact wrench as a spring-damper about the shaft tip (a remote centre of
+    compliance), x_c' = (W − K x_c) / D, with W the payload-compensated contact force and moment
+    about the tip and the offset x_c added to the commanded tip pose. Actions still move the
+    commanded pose as before. The stiff servos alone turn a 0.1 mm interference into ~5 N, the
+    collision test's whole budget for one step (benchmarks/contact_probe.py, benchmarks/RESULTS.md)."""
+
+    admittance_stiffness: tuple[float, float] = (50.0, 2.0)
+    """K of the admittance: (translation N/m, rotation N·m/rad)."""
+
+    admittance_damping: tuple[float, float] = (1000.0, 20.0)
+    """D of the admittance: (translation N·s/m, rotation N·m·s/rad). Explicit integration at
+    ``physics_dt`` against the arm's ~5e4 N/m contact stiffness needs D > 5e4·dt/2; the servos'
+    ~100 rad/s bandwidth asks for D well above K_contact/100."""
+
+    hole_chamfer: float = 0.0
+    """Square hole only: width, m, of a 45° chamfer on the entrance edges (e.g. 0.001). 0: the
+    paper's sharp edge (default). The round hole's capsule ring already has a rounded 5 mm lip."""
+
     # --- start pose ---
     start_qpos: tuple[float, ...] = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
     """Joint angles at reset, rad; the paper starts at θ = 0 (Sec 5.1.1)."""
@@ -342,6 +421,7 @@ class EnvConfig:
             raise ConfigError(f"shaping_target_depth must lie in [0, hole_depth], got {self.shaping_target_depth}")
         if abs(self.hole_tilt) > math.radians(60):
             raise ConfigError("hole_tilt beyond 60° leaves the arm's reachable approach directions")
+        _check_uncertainty(self)
 
     @property
     def substeps(self) -> int:
@@ -362,6 +442,23 @@ class EnvConfig:
     def virtual_space_radius(self) -> float:
         """VS_φ = σ·φ (Sec 3.5.2)."""
         return self.sigma * self.hole_width
+
+    @property
+    def pose_uncertain(self) -> bool:
+        """The physical hole may differ from the observed one (any ``hole_*_error`` > 0)."""
+        return max(self.hole_lateral_error, self.hole_axial_error, self.hole_tilt_error,
+                   self.hole_yaw_error) > 0
+
+    @property
+    def keeps_ft_reading(self) -> bool:
+        """The state carries the sensor's readings (noise, or the wrench in the observation)."""
+        return (self.ft_noise_force > 0 or self.ft_noise_torque > 0 or self.obs_wrench
+                or self.obs_wrench_rate or self.obs_wrench_history > 0)
+
+    @property
+    def randomizes_physics(self) -> bool:
+        """Friction or servo gains are drawn per episode."""
+        return self.friction_range > 0 or self.servo_gain_range > 0
 
     def replace(self, **changes) -> "EnvConfig":
         return dataclasses.replace(self, **changes)
@@ -397,6 +494,49 @@ def check_numbers(config) -> None:
             elif not math.isfinite(v):
                 what = "hold finite numbers" if isinstance(value, tuple) else "be a finite number"
                 raise ConfigError(f"{field.name} must {what}, got {value!r}")
+
+
+def _check_uncertainty(config: EnvConfig) -> None:
+    """The uncertainty, force-feedback, compliance and chamfer fields."""
+    limits = {"hole_lateral_error": (0.01, "10 mm: beyond it the shaft misses the hole's fixture"),
+              "hole_axial_error": (0.01, "10 mm"),
+              "hole_tilt_error": (math.radians(10.0), "10°"),
+              "hole_yaw_error": (math.radians(45.0), "45°"),
+              "ft_noise_force": (10.0, "10 N"), "ft_noise_torque": (1.0, "1 N·m")}
+    for name, (top, text) in limits.items():
+        value = getattr(config, name)
+        if not 0.0 <= value <= top:
+            raise ConfigError(f"{name} must lie in [0, {text}], got {value}")
+    if config.pose_error_distribution not in ("fixed", "uniform"):
+        raise ConfigError(f"pose_error_distribution must be 'fixed' or 'uniform', got "
+                          f"{config.pose_error_distribution!r}")
+    for name in ("friction_range", "servo_gain_range"):
+        value = getattr(config, name)
+        if not 0.0 <= value < 1.0:
+            raise ConfigError(f"{name} must lie in [0, 1) (a relative half-range), got {value}")
+    if not 0 <= config.obs_wrench_history <= 16:
+        raise ConfigError(f"obs_wrench_history must lie in [0, 16], got {config.obs_wrench_history}")
+    for name in ("admittance_stiffness", "admittance_damping"):
+        value = getattr(config, name)
+        if len(value) != 2:
+            raise ConfigError(f"{name} needs (translation, rotation), got {value}")
+    if any(v < 0 for v in config.admittance_stiffness):
+        raise ConfigError(f"admittance_stiffness must be >= 0, got {config.admittance_stiffness}")
+    if any(v <= 0 for v in config.admittance_damping):
+        raise ConfigError(f"admittance_damping must be > 0, got {config.admittance_damping}")
+    if config.backend == "kinematic":
+        for name in ("admittance", "friction_range", "servo_gain_range"):
+            if getattr(config, name):
+                raise ConfigError(f"{name} needs backend 'mjx': the kinematic toy has no contact "
+                                  "forces, friction or servos")
+    if config.admittance and not config.ft_load_compensation:
+        raise ConfigError("admittance needs ft_load_compensation: the loop yields to the contact "
+                          "wrench, not to the tool's weight")
+    if not 0.0 <= config.hole_chamfer <= 0.005:
+        raise ConfigError(f"hole_chamfer must lie in [0, 5 mm], got {config.hole_chamfer}")
+    if config.hole_chamfer > 0 and config.task != "square":
+        raise ConfigError("hole_chamfer applies to the square hole; the round hole's capsule ring "
+                          "already has a rounded 5 mm lip")
 
 
 def _positive(config: EnvConfig, *names: str) -> None:

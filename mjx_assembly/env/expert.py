@@ -64,7 +64,7 @@ def make_expert(env: AssemblyEnv, config: ExpertConfig | None = None):
     @full_float32
     def policy(state: State) -> jax.Array:
         qpos = state.info["target"]
-        hole_pos, hole_rot = state.info["hole_pos"], state.info["hole_rot"]
+        hole_pos, hole_rot = env.control_hole(state)  # the observed hole, never the physical one
         tip_pos, tip_rot = kinematics.tip_pose(qpos)
         goal_rot = _goal_rotation(hole_rot, tip_rot, yaw_options, cfg.angle_bias)
         rel = hole_rot.T @ (tip_pos - hole_pos)

@@ -115,7 +115,9 @@ def _add_hole(spec: mujoco.MjSpec, config: EnvConfig) -> None:
     gap_half = config.hole_width / 2
     wall = dict(contype=0, conaffinity=1, condim=3, solref=list(CONTACT_SOLREF),
                 rgba=[0.55, 0.4, 0.3, 1], group=0)
-    if config.task == "square":
+    if config.task == "square" and config.hole_chamfer > 0:
+        _add_chamfered_square(hole, config, wall)
+    elif config.task == "square":
         t = WALL_THICKNESS
         box = mujoco.mjtGeom.mjGEOM_BOX
         for sign in (1.0, -1.0):
@@ -150,6 +152,48 @@ def _add_hole(spec: mujoco.MjSpec, config: EnvConfig) -> None:
     hole.add_geom(name="fixture", type=mujoco.mjtGeom.mjGEOM_BOX, size=[outer * 1.6, outer * 1.6, 0.02],
                   pos=[0, 0, -depth - 0.04], contype=0, conaffinity=0, rgba=[0.35, 0.35, 0.4, 1],
                   group=1)
+
+
+def _add_chamfered_square(hole: mujoco.MjsBody, config: EnvConfig, wall: dict) -> None:
+    """The square hole with a 45° chamfer of width c on its four entrance edges, from boxes only
+    (box-box is what MJX collides): each wall is a slab below the chamfer plus a slab set back by
+    c above it, and the slope between them is the face of a box turned 45° about the edge, whose
+    body lies inside the two slabs."""
+    c, t, depth = config.hole_chamfer, WALL_THICKNESS, config.hole_depth
+    g = config.hole_width / 2
+    box = mujoco.mjtGeom.mjGEOM_BOX
+    thick = min(t / 4, 0.005)  # the slope box's depth behind its face
+    for axis in (0, 1):
+        for sign in (1.0, -1.0):
+            name = f"{'xy'[axis]}{'+' if sign > 0 else '-'}"
+            # x walls span the y± walls' ends; y walls fit between them (as the sharp hole does).
+            span = g + t if axis == 0 else g
+            for part, (z_top, inner) in (("low", (-c, g)), ("high", (0.0, g + c))):
+                z_bottom = -depth if part == "low" else -c
+                outer = g + t
+                centre = [0.0, 0.0, (z_top + z_bottom) / 2]
+                centre[axis] = sign * (inner + outer) / 2
+                size = [0.0, 0.0, (z_top - z_bottom) / 2]
+                size[axis] = (outer - inner) / 2
+                size[1 - axis] = span if axis == 0 or part == "low" else span + c
+                hole.add_geom(name=f"wall_{name}_{part}", type=box, size=size, pos=centre, **wall)
+            # The slope runs from (g, -c) to (g + c, 0) across the edge; the box's face lies on it
+            # and its body extends outwards-down, into the slabs.
+            half_face = c / math.sqrt(2)
+            normal_out = np.array([sign / math.sqrt(2), -1 / math.sqrt(2)])  # (lateral, z), into wall
+            mid = np.array([sign * (g + c / 2), -c / 2]) + normal_out * thick / 2
+            centre = [0.0, 0.0, float(mid[1])]
+            centre[axis] = float(mid[0])
+            size = [0.0, 0.0, thick / 2]
+            size[axis] = half_face
+            size[1 - axis] = g + c
+            # Turn 45° about the edge so the box's top face becomes the slope.
+            edge = [0.0, 0.0, 0.0]
+            edge[1 - axis] = 1.0
+            angle = -sign * math.pi / 4 if axis == 0 else sign * math.pi / 4
+            quat = [math.cos(angle / 2)] + [math.sin(angle / 2) * e for e in edge]
+            hole.add_geom(name=f"chamfer_{name}", type=box, size=size, pos=centre, quat=quat, **wall)
+    hole.add_geom(name="bottom", type=box, size=[g + t, g + t, 0.01], pos=[0, 0, -depth - 0.01], **wall)
 
 
 def _add_surroundings(spec: mujoco.MjSpec, config: EnvConfig) -> None:

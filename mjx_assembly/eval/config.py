@@ -62,5 +62,14 @@ def eval_env_config(base: EnvConfig, experiment: int, task: str | None = None,
     if paper_conditions:
         defaults = EnvConfig()
         config = config.replace(start_qpos=defaults.start_qpos, start_noise=0.0,
-                                hole_tilt_range=0.0, hole_yaw_range=0.0, hole_pos=defaults.hole_pos)
+                                hole_tilt_range=0.0, hole_yaw_range=0.0, hole_pos=defaults.hole_pos,
+                                # The paper's tests know the hole exactly and read a clean sensor.
+                                **{f: getattr(defaults, f) for f in NOMINAL_FIELDS})
     return experiment_config(experiment, config)
+
+
+NOMINAL_FIELDS = ("hole_lateral_error", "hole_axial_error", "hole_tilt_error", "hole_yaw_error",
+                  "pose_error_distribution", "ft_noise_force", "ft_noise_torque", "friction_range",
+                  "servo_gain_range")
+"""Uncertainty a run may train with that the paper's test conditions leave out (eval.py's
+``--pose-error-mm`` / ``--pose-error-deg`` / ``--env`` put it back on purpose)."""

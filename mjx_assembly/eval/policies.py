@@ -1,5 +1,5 @@
-"""The policies an evaluation runs: a trained actor restored from a run directory, or the
-scripted expert."""
+"""The policies an evaluation runs: a trained actor restored from a run directory, the scripted
+expert, or the expert with its force-guided search."""
 
 from __future__ import annotations
 
@@ -16,6 +16,7 @@ import numpy as np
 from mjx_assembly.agents.algorithms import layout_for_env, make_model
 from mjx_assembly.env.config import ConfigError
 from mjx_assembly.env.expert import make_expert
+from mjx_assembly.env.search import make_search
 from mjx_assembly.eval.config import EvalError
 from mjx_assembly.eval.rollout import Policy, obs_policy
 from mjx_assembly.names import display_name
@@ -147,3 +148,8 @@ def load_run(run_dir: str, step: int | None = None, env=None,
 def expert_policy(env) -> Policy:
     """The scripted expert (deterministic Cartesian servo, ``env.expert``)."""
     return make_expert(env)
+
+
+def search_policy(env) -> Policy:
+    """The scripted expert with a force-guided search at the hole (``env.search``)."""
+    return make_search(env)

@@ -61,8 +61,10 @@ def make_rollout(env, policy: Policy, max_steps: int, chunk_steps: int, record: 
     """
     terms = [f"reward/{t}" for t in REWARD_TERMS]
 
-    def init_one(key, hole_pos, hole_quat):
-        state = env.reset_with_hole(key, hole_pos, hole_quat)
+    def init_one(key, hole_pos, hole_quat, *pose_error):
+        # An optional per-trial pose error size (robustness grids): one compile serves every size.
+        state = env.reset_with_hole(key, hole_pos, hole_quat,
+                                    **({"pose_error": pose_error[0]} if pose_error else {}))
         zero = jnp.zeros((), jnp.float32)
         rec = {
             "active": jnp.ones((), bool),
@@ -82,6 +84,9 @@ def make_rollout(env, policy: Policy, max_steps: int, chunk_steps: int, record: 
             "hole_tilt_deg": jnp.degrees(_hole_tilt(state.info["hole_rot"])),
             **{f"sum/{t}": zero for t in terms},
         }
+        if "pose_error" in state.info:
+            rec["pose_error_mm"] = state.info["pose_error"][0] * 1e3
+            rec["pose_error_deg"] = jnp.degrees(state.info["pose_error"][2])
         return state, rec
 
     def step_one(carry):
@@ -144,17 +149,20 @@ def make_rollout(env, policy: Policy, max_steps: int, chunk_steps: int, record: 
 
 def rollout(env, policy: Policy, keys: jax.Array, max_steps: int, chunk_steps: int = 25,
             record: bool = False, compiled=None, hole_env=None,
-            on_chunk: Callable[[int], None] | None = None) -> tuple[dict[str, np.ndarray], dict | None]:
+            on_chunk: Callable[[int], None] | None = None,
+            pose_error: jax.Array | None = None) -> tuple[dict[str, np.ndarray], dict | None]:
     """Run every trial's first episode; per-trial records (numpy) and, with ``record``, traces.
 
     Traces are ``[trials, steps, ...]`` arrays plus ``live[trials, steps]`` (the step belongs to
     the trial's first episode). ``compiled`` reuses a ``make_rollout`` pair across calls; hole
     poses come from ``hole_env`` (another experiment's env of the same task), else from ``env``.
     ``on_chunk(steps)`` is called after each scan of ``chunk_steps`` steps, and once more with the
-    steps skipped when every trial ends early.
+    steps skipped when every trial ends early. ``pose_error`` ``[trials, 4]``: each trial's hole
+    pose error size (``AssemblyEnv.reset_with_hole``), else the env's own.
     """
     init, run_chunk = compiled or make_rollout(env, policy, max_steps, chunk_steps, record)
-    carry = init(*reset_inputs(hole_env or env, keys))
+    extra = () if pose_error is None else (jnp.asarray(pose_error, jnp.float32),)
+    carry = init(*reset_inputs(hole_env or env, keys), *extra)
     traces = []
     steps = 0
     while steps < max_steps:
@@ -189,14 +197,15 @@ def compile_rollout(env, policy: Policy, config: EvalConfig):
 
 
 def evaluate_policy(env, policy: Policy, config: EvalConfig, hole_env=None,
-                    compiled=None, progress: str | None = None) -> dict[str, np.ndarray]:
+                    compiled=None, progress: str | None = None,
+                    pose_error: np.ndarray | None = None) -> dict[str, np.ndarray]:
     """Per-trial records of ``config.trials`` trials (batched by ``config.batch_trials``).
 
     ``hole_env``: draw the hole poses from this env's experiment instead of ``env``'s, so the
     rollout compiled for ``env`` (pass it back as ``compiled``, from :func:`compile_rollout`) runs
     every experiment: four experiments cost one compile instead of four. ``progress``: a label to
     show a compile line and a progress bar under (an MJX rollout compiles for about a minute on a
-    CPU, silently otherwise).
+    CPU, silently otherwise). ``pose_error`` ``[trials, 4]``: per-trial hole pose error sizes.
     """
     max_steps = config.max_steps or env.config.max_episode_steps
     keys = jax.random.split(jax.random.PRNGKey(config.seed), config.trials)
@@ -213,11 +222,15 @@ def evaluate_policy(env, policy: Policy, config: EvalConfig, hole_env=None,
     try:
         for start in range(0, config.trials, batch):
             chunk = keys[start:start + batch]
+            sizes = None if pose_error is None else jnp.asarray(pose_error[start:start + batch])
             pad = batch - chunk.shape[0]
             if pad:  # one compiled shape: pad the last batch with repeats, dropped below
                 chunk = jnp.concatenate([chunk, jnp.repeat(chunk[-1:], pad, axis=0)])
+                if sizes is not None:
+                    sizes = jnp.concatenate([sizes, jnp.repeat(sizes[-1:], pad, axis=0)])
             records, _ = rollout(env, policy, chunk, max_steps, config.chunk_steps, compiled=compiled,
-                                 hole_env=hole_env, on_chunk=bar.update if bar else None)
+                                 hole_env=hole_env, on_chunk=bar.update if bar else None,
+                                 pose_error=sizes)
             parts.append({k: v[:batch - pad] for k, v in records.items()})
     finally:
         if bar is not None:

@@ -35,8 +35,10 @@ def trial_rows(result: dict, records: dict[str, np.ndarray], control_dt: float) 
         if "seed" in records:
             row["seed"] = int(records["seed"][i])
         for k in ("hole_x", "hole_y", "hole_z", "hole_tilt_deg", "max_force_rate", "max_torque_rate",
-                  "final_lateral_error", "final_orientation_error", "final_depth"):
-            row[k] = float(records[k][i])
+                  "final_lateral_error", "final_orientation_error", "final_depth", "pose_error_mm",
+                  "pose_error_deg"):
+            if k in records:
+                row[k] = float(records[k][i])
         for k, v in records.items():
             if k.startswith("sum/reward/"):
                 row["return/" + k[len("sum/reward/"):]] = float(v[i])
@@ -45,14 +47,17 @@ def trial_rows(result: dict, records: dict[str, np.ndarray], control_dt: float) 
 
 
 def write_outputs(out_dir: str, results: list[dict], trial_table: list[dict], meta: dict,
-                  experiments: list[int], with_table6: bool = True) -> dict[str, str]:
-    """eval.json (every figure with its config and checkpoint), eval.md, trials.csv."""
+                  experiments: list[int], with_table6: bool = True,
+                  markdown: str | None = None) -> dict[str, str]:
+    """eval.json (every figure with its config and checkpoint), eval.md (``markdown`` if given,
+    else the Table 4/6 report), trials.csv."""
     os.makedirs(out_dir, exist_ok=True)
     paths = {k: os.path.join(out_dir, k) for k in ("eval.json", "eval.md", "trials.csv")}
     with open(paths["eval.json"], "w") as f:
         json.dump({**meta, "results": results}, f, indent=2, default=_json_default)
     with open(paths["eval.md"], "w") as f:
-        f.write(report_markdown(results, experiments, with_table6=with_table6))
+        f.write(markdown if markdown is not None else report_markdown(results, experiments,
+                                                                     with_table6=with_table6))
     fields = list(dict.fromkeys(k for row in trial_table for k in row))
     with open(paths["trials.csv"], "w", newline="") as f:
         writer = csv.DictWriter(f, fieldnames=fields)

@@ -1,0 +1,315 @@
+"""Uncertainty (issue 18): the physical hole vs the observed one, F/T noise and the wrench in the
+observation, friction and servo randomization, the admittance and chamfer options, the search
+baseline and eval.py's pose-error flags."""
+
+import json
+import math
+import os
+import subprocess
+import sys
+
+import jax
+import jax.numpy as jnp
+import mujoco
+import numpy as np
+import pytest
+
+from mjx_assembly import ConfigError, EnvConfig, make_env
+from mjx_assembly.env import compliance, kinematics, scene, uncertainty
+from mjx_assembly.env.expert import make_expert
+from mjx_assembly.env.search import make_search
+from mjx_assembly.eval import robustness
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+ALIGNED_20MM = (0.0, 0.30343, -0.27476, 0.0, 1.54214, 1.570796)
+"""Joint angles with the tip aligned 20 mm above the default hole."""
+DEFAULT_INFO = {"rng", "step", "target", "prev_ft", "hole_pos", "hole_rot", "prev_potential",
+                "episode_return", "next_obs", "terminated", "truncated", "local_rewards"}
+
+
+@pytest.mark.parametrize("field, value, needs", [
+    ("hole_lateral_error", -0.001, "hole_lateral_error must lie in"),
+    ("hole_lateral_error", 0.05, "hole_lateral_error must lie in"),
+    ("hole_axial_error", float("nan"), "hole_axial_error must be a finite number"),
+    ("hole_tilt_error", math.radians(30), "hole_tilt_error must lie in"),
+    ("hole_yaw_error", -0.1, "hole_yaw_error must lie in"),
+    ("pose_error_distribution", "gaussian", "pose_error_distribution must be 'fixed' or 'uniform'"),
+    ("ft_noise_force", -1.0, "ft_noise_force must lie in"),
+    ("ft_noise_torque", 5.0, "ft_noise_torque must lie in"),
+    ("friction_range", 1.0, "friction_range must lie in [0, 1)"),
+    ("servo_gain_range", -0.2, "servo_gain_range must lie in [0, 1)"),
+    ("obs_wrench", 1, "obs_wrench must be True or False"),
+    ("obs_wrench_history", 20, "obs_wrench_history must lie in [0, 16]"),
+    ("obs_wrench_history", 1.5, "obs_wrench_history needs an integer"),
+    ("admittance_stiffness", (1.0,), "admittance_stiffness needs (translation, rotation)"),
+    ("admittance_stiffness", (-1.0, 1.0), "admittance_stiffness must be >= 0"),
+    ("admittance_damping", (0.0, 1.0), "admittance_damping must be > 0"),
+    ("hole_chamfer", -0.001, "hole_chamfer must lie in"),
+    ("hole_chamfer", 0.01, "hole_chamfer must lie in"),
+])
+def test_each_new_field_is_validated(field, value, needs):
+    with pytest.raises(ConfigError, match=needs.replace("(", r"\(").replace(")", r"\)").replace("[", r"\[")):
+        EnvConfig(**{field: value})
+
+
+def test_option_combinations_that_cannot_work_are_refused():
+    for field, value in (("admittance", True), ("friction_range", 0.2), ("servo_gain_range", 0.1)):
+        with pytest.raises(ConfigError, match=f"{field} needs backend 'mjx'"):
+            EnvConfig(backend="kinematic", **{field: value})
+    with pytest.raises(ConfigError, match="admittance needs ft_load_compensation"):
+        EnvConfig(admittance=True, ft_load_compensation=False)
+    with pytest.raises(ConfigError, match="hole_chamfer applies to the square hole"):
+        EnvConfig(task="round", hole_chamfer=0.001)
+
+
+def test_defaults_add_nothing_to_the_state():
+    config = EnvConfig()
+    assert not (config.pose_uncertain or config.keeps_ft_reading or config.randomizes_physics
+                or config.admittance or config.hole_chamfer)
+    env = make_env("square", backend="kinematic")
+    state = jax.jit(env.reset)(jax.random.PRNGKey(0))
+    assert set(state.info) == DEFAULT_INFO and env.obs_size == 15
+    # The scene keeps the paper's geometry: five box slabs for the square hole.
+    walls = [env.mj_model.geom(i).name for i in range(env.mj_model.ngeom) if env.mj_model.geom_conaffinity[i]]
+    assert walls == ["wall_x+", "wall_y+", "wall_x-", "wall_y-", "bottom"]
+
+
+def _expert_rollout(env, steps, pose_error=None, n=3):
+    policy = jax.vmap(make_expert(env))
+    kw = {} if pose_error is None else {"pose_error": pose_error}
+    reset = jax.jit(jax.vmap(lambda k: env.reset_with_hole(*env.reset_inputs(k), **kw)))
+    step = jax.jit(jax.vmap(env.step))
+    state = reset(jax.random.split(jax.random.PRNGKey(4), n))
+    obs, done = [state.obs], []
+    for _ in range(steps):
+        state = step(state, policy(state))
+        obs.append(state.obs)
+        done.append(state.done)
+    return np.stack(obs), np.stack(done), state
+
+
+def test_an_error_of_size_zero_changes_no_trajectory():
+    """The machinery on, every size 0: the expert's trajectories are today's."""
+    base = dict(backend="kinematic", hole_pos_range=(0.1, 0.1), hole_tilt=math.radians(45), max_episode_steps=120)
+    plain = make_env("square", **base)
+    uncertain = make_env("square", hole_lateral_error=0.002, hole_tilt_error=0.02, **base)
+    obs_a, done_a, _ = _expert_rollout(plain, 100)
+    obs_b, done_b, state = _expert_rollout(uncertain, 100, pose_error=jnp.zeros(4))
+    np.testing.assert_allclose(obs_a, obs_b, atol=2e-6)
+    np.testing.assert_array_equal(done_a, done_b)
+    assert done_a.any(axis=0).all()
+
+
+def _angle_between_axes(rot_a, rot_b):
+    return np.degrees(np.arccos(np.clip(np.einsum("...i,...i", rot_a[..., :, 2], rot_b[..., :, 2]), -1, 1)))
+
+
+def test_the_physical_hole_moves_and_the_observation_keeps_the_nominal_pose():
+    env = make_env("square", backend="kinematic", hole_lateral_error=0.001, hole_tilt_error=math.radians(1.0),
+                   hole_pos_range=(0.1, 0.1), max_episode_steps=150)
+    state = jax.jit(jax.vmap(env.reset))(jax.random.split(jax.random.PRNGKey(0), 16))
+    info = jax.device_get(state.info)
+    observed, physical = info["obs_hole_pos"], info["hole_pos"]
+    rel = np.einsum("nji,nj->ni", info["obs_hole_rot"], physical - observed)  # in the observed frame
+    np.testing.assert_allclose(np.linalg.norm(rel[:, :2], axis=1), 1e-3, rtol=1e-4)
+    np.testing.assert_allclose(rel[:, 2], 0.0, atol=1e-7)
+    np.testing.assert_allclose(_angle_between_axes(info["obs_hole_rot"], info["hole_rot"]), 1.0, rtol=1e-3)
+    assert np.ptp(np.arctan2(rel[:, 1], rel[:, 0])) > 2.0  # directions drawn per episode
+    # The observation holds the observed pose; the body the contacts would use, the physical one.
+    np.testing.assert_allclose(np.asarray(state.obs)[:, env.obs_layout["P_G"]], observed, atol=1e-7)
+    np.testing.assert_allclose(np.asarray(state.data.mocap_pos)[:, 0], physical, atol=1e-7)
+    # The expert steers for the observed hole, and the success and wall tests judge the physical
+    # one: 1 mm off, every rigid-wall trial collides; the same hole known exactly, all assemble.
+    exact = make_env("square", backend="kinematic", hole_pos_range=(0.1, 0.1), max_episode_steps=150)
+    for e, want in ((env, "collision"), (exact, "success")):
+        outcome = _first_outcomes(e, 150)
+        assert outcome == [want] * 4, (e.config.hole_lateral_error, outcome)
+
+
+def _first_outcomes(env, steps, n=4):
+    policy = jax.vmap(make_expert(env))
+    state = jax.jit(jax.vmap(env.reset))(jax.random.split(jax.random.PRNGKey(2), n))
+    step = jax.jit(jax.vmap(env.step))
+    outcome = [None] * n
+    for _ in range(steps):
+        state = step(state, policy(state))
+        for i in range(n):
+            if outcome[i] is None and float(state.done[i]):
+                m = {k: float(v[i]) for k, v in state.metrics.items()}
+                outcome[i] = "success" if m["success"] else "collision" if m["collision"] else "other"
+    return outcome
+
+
+def test_uniform_errors_stay_within_their_sizes_and_yaw_turns_about_the_axis():
+    env = make_env("square", backend="kinematic", hole_lateral_error=0.002, hole_axial_error=0.001,
+                   hole_yaw_error=math.radians(3.0), pose_error_distribution="uniform")
+    info = jax.device_get(jax.jit(jax.vmap(env.reset))(jax.random.split(jax.random.PRNGKey(1), 64)).info)
+    error = info["hole_error"]
+    lateral = np.linalg.norm(error[:, :2], axis=1)
+    assert lateral.max() <= 0.002 and lateral.min() < 0.0005
+    assert np.abs(error[:, 2]).max() <= 0.001 and (error[:, 2] > 0).any() and (error[:, 2] < 0).any()
+    assert np.abs(error[:, 5]).max() <= math.radians(3.0)
+    # Yaw alone keeps the axis.
+    np.testing.assert_allclose(_angle_between_axes(info["obs_hole_rot"], info["hole_rot"]), 0.0, atol=0.01)
+
+
+def test_the_wrench_in_the_observation_with_noise_and_history():
+    env = make_env("square", backend="kinematic", obs_wrench=True, obs_wrench_rate=True, obs_wrench_history=2,
+                   ft_noise_force=1.0, ft_noise_torque=0.01)
+    assert env.obs_size == 15 + 6 + 6 + 12
+    for name in ("wrench", "wrench_rate", "wrench_history"):
+        idx = env.obs_layout[name]
+        assert all(set(idx.tolist()) <= set(a.tolist()) for a in env.agent_obs_indices), name
+    step = jax.jit(env.step)
+    state = jax.jit(env.reset)(jax.random.PRNGKey(0))
+    scale = uncertainty.reading_scale(env.config)
+    seen = []
+    for _ in range(40):
+        previous = np.asarray(state.obs)[env.obs_layout["wrench"]]
+        state = step(state, jnp.zeros(6))
+        wrench = np.asarray(state.obs)[env.obs_layout["wrench"]]
+        history = np.asarray(state.obs)[env.obs_layout["wrench_history"]].reshape(2, 6)
+        np.testing.assert_allclose(history[0], previous, atol=1e-6)
+        np.testing.assert_allclose(np.asarray(state.obs)[env.obs_layout["wrench_rate"]], wrench - previous, atol=1e-5)
+        reading, rate = env.wrench_reading(state)
+        np.testing.assert_allclose(np.asarray(reading) / scale, wrench, rtol=1e-5, atol=1e-6)
+        seen.append(np.asarray(reading))
+    # The toy has no contact: what is left is the noise, at its configured size.
+    std = np.stack(seen).std(axis=0)
+    np.testing.assert_allclose(std[:3], 1.0, rtol=0.35)
+    np.testing.assert_allclose(std[3:], 0.01, rtol=0.35)
+    assert float(state.metrics["force_rate"]) == 0.0  # the collision test reads the clean wrench
+
+
+def test_friction_and_servo_gains_per_episode():
+    env = make_env("square", friction_range=0.5, servo_gain_range=0.2)
+    info = jax.device_get(jax.jit(jax.vmap(env.reset))(jax.random.split(jax.random.PRNGKey(0), 32)).info)
+    assert 0.5 <= info["friction_scale"].min() < 0.8 and 1.2 < info["friction_scale"].max() <= 1.5
+    assert info["servo_gain_scale"].shape == (32, 6)
+    assert 0.8 <= info["servo_gain_scale"].min() and info["servo_gain_scale"].max() <= 1.2
+    factors = {"friction_scale": jnp.float32(0.5), "servo_gain_scale": jnp.arange(1.0, 7.0)}
+    model = uncertainty.episode_model(env.mjx_model, factors, env._contact_geoms, env._actuator_ids)
+    m = env.mj_model
+    np.testing.assert_allclose(np.asarray(model.geom_friction)[env._contact_geoms, 0],
+                               0.5 * m.geom_friction[env._contact_geoms, 0], rtol=1e-6)
+    np.testing.assert_allclose(np.asarray(model.actuator_gainprm)[:, 0], np.arange(1, 7) * m.actuator_gainprm[:, 0], rtol=1e-6)
+    np.testing.assert_allclose(np.asarray(model.actuator_biasprm)[:, 1], np.arange(1, 7) * m.actuator_biasprm[:, 1], rtol=1e-6)
+    np.testing.assert_allclose(np.asarray(model.geom_friction)[:, 1:], m.geom_friction[:, 1:], rtol=1e-6)
+
+
+def test_mjx_places_the_physical_hole_and_observes_the_nominal_one():
+    env = make_env("square", hole_lateral_error=0.0015, hole_tilt_error=math.radians(0.5))
+    state = jax.jit(env.reset)(jax.random.PRNGKey(3))
+    info = jax.device_get(state.info)
+    mocap = env._mocap_id
+    np.testing.assert_allclose(np.asarray(state.data.mocap_pos)[mocap], info["hole_pos"], atol=1e-7)
+    np.testing.assert_allclose(np.asarray(state.data.mocap_quat)[mocap],
+                               np.asarray(kinematics.rotation_to_quaternion(jnp.asarray(info["hole_rot"]))),
+                               atol=5e-6)
+    np.testing.assert_allclose(np.linalg.norm(info["hole_pos"] - info["obs_hole_pos"]), 0.0015, rtol=1e-4)
+    np.testing.assert_allclose(np.asarray(state.obs)[env.obs_layout["P_G"]], info["obs_hole_pos"], atol=1e-7)
+    np.testing.assert_allclose(np.asarray(state.obs)[env.obs_layout["q_G"]],
+                               np.asarray(kinematics.rotation_to_quaternion(jnp.asarray(info["obs_hole_rot"]))),
+                               atol=5e-6)
+
+
+def test_chamfer_geometry():
+    """Rays from the bore's axis outwards meet the walls at the half width below the chamfer and
+    along the 45° slope within it."""
+    config = EnvConfig(hole_chamfer=0.001)
+    m = scene.build_model(config)
+    d = mujoco.MjData(m)
+    mujoco.mj_forward(m, d)
+    entrance, half = d.mocap_pos[0].copy(), config.hole_width / 2
+    hit = np.zeros(1, np.int32)
+    for z in (-0.005, -0.0012, -0.0008, -0.0005, -0.0002):
+        for direction in ((1, 0, 0), (-1, 0, 0), (0, 1, 0), (0, -1, 0)):
+            dist = mujoco.mj_ray(m, d, entrance + np.array([0, 0, z]), np.array(direction, float), None, 1, -1, hit)
+            np.testing.assert_allclose(dist - half, max(0.0, z + 0.001), atol=2e-6)
+    assert mujoco.mj_ray(m, d, entrance + np.array([0, 0, 0.0005]), np.array([1.0, 0, 0]), None, 1, -1, hit) < 0
+
+
+def test_admittance_parts():
+    # The moment about the tip of a force applied at the centre of mass.
+    force = jnp.array([0.0, 0.0, 2.0])
+    wrench = compliance.contact_wrench_at_tip(jnp.concatenate([jnp.zeros(3), force]),
+                                              com=jnp.array([0.01, 0.0, 0.1]), tip=jnp.zeros(3))
+    np.testing.assert_allclose(wrench, [0, 0, 2, 0, -0.02, 0], atol=1e-7)
+    config = EnvConfig(admittance=True, admittance_stiffness=(100.0, 1.0), admittance_damping=(1000.0, 10.0))
+    update = compliance.make_update(config)
+    x = jnp.zeros(6)
+    for _ in range(20000):  # 100 s: settles at W / K
+        x = update(x, jnp.array([1.0, 0, 0, 0, 0, 0.1]))
+    np.testing.assert_allclose(x, [0.01, 0, 0, 0, 0, 0.1], rtol=1e-3, atol=1e-9)
+    env = make_env("square", admittance=True)
+    assert env.reset(jax.random.PRNGKey(0)).info["compliance"].shape == (6,)
+
+
+def test_robustness_grid_cells():
+    assert robustness.grid_cells() == [(0.0, 0.0), (0.25, 0.0), (0.5, 0.0), (1.0, 0.0), (2.0, 0.0),
+                                       (0.0, 0.5), (0.0, 1.0), (0.0, 2.0)]
+    assert len(robustness.grid_cells(full=True)) == 20
+    sizes, cell = robustness.trial_sizes([(0.0, 0.0), (1.0, 2.0)], 3)
+    assert sizes.shape == (6, 4) and cell.tolist() == [0, 0, 0, 1, 1, 1]
+    np.testing.assert_allclose(sizes[3], [0.001, 0.0, math.radians(2.0), 0.0], rtol=1e-6)
+    with pytest.raises(ConfigError, match=">= 0"):
+        robustness.grid_cells((-1.0,), (0.0,))
+
+
+def _eval(*args, check=True):
+    proc = subprocess.run([sys.executable, os.path.join(ROOT, "eval.py"), *args], cwd=ROOT,
+                          capture_output=True, text=True, timeout=600,
+                          env={**os.environ, "JAX_PLATFORMS": "cpu"})
+    if check:
+        assert proc.returncode == 0, proc.stderr[-2000:]
+    return proc
+
+
+def test_eval_cli_pose_error_and_robustness(tmp_path):
+    out = tmp_path / "grid"
+    _eval("--policy", "expert", "search", "--backend", "kinematic", "--robustness", "--robustness-mm", "0,1",
+          "--robustness-deg", "0", "--trials", "2", "--max-steps", "200", "--out", str(out))
+    data = json.loads((out / "eval.json").read_text())
+    cells = {(r["label"], r["pose_error_mm"], r["pose_error_deg"]): r["summary"] for r in data["results"]}
+    assert set(cells) == {(p, mm, 0.0) for p in ("Expert", "Expert + F/T search") for mm in (0.0, 1.0)}
+    # The toy's rigid walls: exact pose assembles, 1 mm off collides (no forces to search with).
+    assert cells[("Expert", 0.0, 0.0)]["successes"] == 2 and cells[("Expert", 1.0, 0.0)]["collision_rate"] == 1.0
+    assert data["results"][1]["env_config"]["hole_lateral_error"] == pytest.approx(0.001)
+    assert "## Robustness to the hole pose error, square hole" in (out / "eval.md").read_text()
+    header = (out / "trials.csv").read_text().splitlines()[0]
+    assert "pose_error_mm" in header and "pose_error_deg" in header
+
+    single = tmp_path / "single"
+    _eval("--policy", "expert", "--backend", "kinematic", "--pose-error-mm", "1", "--trials", "2",
+          "--max-steps", "200", "--out", str(single))
+    result = json.loads((single / "eval.json").read_text())["results"][0]
+    assert result["summary"]["collision_rate"] == 1.0 and result["pose_error_mm"] == 1.0
+    assert result["env_config"]["hole_lateral_error"] == pytest.approx(0.001)
+
+    for args, message in ((["--pose-error-mm", "-1"], "--pose-error-mm must be"),
+                          (["--robustness-mm", "1"], "--robustness-mm needs --robustness"),
+                          (["--robustness", "--pose-error-deg", "1"], "leave out --pose-error-mm"),
+                          (["--robustness", "--robustness-deg", "a"], "comma-separated numbers"),
+                          (["--env", "nonsense"], "--env expects FIELD=VALUE"),
+                          (["--env", "hole_chamfer=0.5", "--backend", "kinematic"], "hole_chamfer must lie in")):
+        proc = _eval("--policy", "expert", "--trials", "1", "--out", str(tmp_path / "bad"), *args, check=False)
+        assert proc.returncode == 2 and len(proc.stderr.strip().splitlines()) == 1, proc.stderr
+        assert message in proc.stderr, proc.stderr
+
+
+@pytest.mark.slow
+def test_search_assembles_where_the_expert_collides_on_mjx():
+    """MJX, hole 1 mm off sideways, one trial each from 20 mm above it: the expert lands on the
+    top face at 50 mm/s and collides; the search pecks, finds the hole and assembles."""
+    env = make_env("square", start_qpos=ALIGNED_20MM, hole_lateral_error=0.001, max_episode_steps=120)
+    for make, want in ((make_expert, "collision"), (make_search, "success")):
+        policy = make(env)
+        step = jax.jit(lambda s: env.step(s, policy(s)))
+        state = jax.jit(env.reset)(jax.random.PRNGKey(0))
+        for _ in range(120):
+            state = step(state)
+            if float(state.done):
+                break
+        outcome = "success" if float(state.metrics["success"]) else (
+            "collision" if float(state.metrics["collision"]) else "other")
+        assert outcome == want, (make.__name__, outcome)
