@@ -240,8 +240,12 @@ def main(argv: list[str] | None = None) -> int:
     term = TermSignal("train.py").install()
     diverged = None
     try:
+        first_chunk = chunk
+
         def out_of_time() -> bool:
-            return args.max_seconds is not None and time.time() - start >= args.max_seconds
+            # Never before this run's first chunk: a budget shorter than one chunk still trains one.
+            return (chunk > first_chunk and args.max_seconds is not None
+                    and time.time() - start >= args.max_seconds)
 
         while (done_episodes < config.total_episodes and not out_of_time() and not term.requested
                and (args.max_chunks is None or chunk < args.max_chunks)):
