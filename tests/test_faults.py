@@ -326,6 +326,33 @@ def test_resume_past_a_damaged_step_equals_the_clean_run(base, learner, jax_cach
     ckpt.close()
 
 
+def test_abandoned_tensorstore_reads_log_nothing_and_other_futures_still_do(caplog):
+    """A failed restore leaves TensorStore reads whose futures nobody awaits; when the collector
+    reaches them asyncio logs each with a traceback, which buried the one warning line on CI.
+    Those reports are dropped; a future that failed for another reason is still reported."""
+    import asyncio
+    import gc
+    from mjx_assembly.train.checkpoint import quiet_closed_loop_callbacks
+    quiet_closed_loop_callbacks()
+    loop = asyncio.new_event_loop()
+
+    def abandon(message: str) -> None:
+        fut = loop.create_future()
+        fut.set_exception(ValueError(message))
+        del fut
+        gc.collect()
+
+    try:
+        with caplog.at_level("ERROR", logger="asyncio"):
+            abandon('DATA_LOSS: Error reading "x/.zarray" [tensorstore_spec=\'{"driver":"zarr"}\']')
+            assert not [r for r in caplog.records if r.name == "asyncio"]
+            abandon("a bug of ours")
+            reports = [r for r in caplog.records if r.name == "asyncio"]
+            assert len(reports) == 1 and "never retrieved" in reports[0].getMessage()
+    finally:
+        loop.close()
+
+
 # ---------------------------------------------------------------------- run directories
 
 def test_fresh_run_over_a_run_refused_and_overwrite_starts_over(base, jax_cache, tmp_path, capsys):

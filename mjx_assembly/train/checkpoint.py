@@ -15,6 +15,7 @@ step that passes.
 
 from __future__ import annotations
 
+import logging
 import os
 import shutil
 import sys
@@ -218,6 +219,17 @@ def quiet_closed_loop_callbacks() -> None:
 
     hook._drops_closed_loop = True
     sys.unraisablehook = hook
+    # The same abandoned reads, when their futures are collected, reach asyncio's exception
+    # handler instead, which logs each with its TensorStore spec; when depends on the collector.
+    logging.getLogger("asyncio").addFilter(_drop_abandoned_tensorstore_reads)
+
+
+def _drop_abandoned_tensorstore_reads(record: logging.LogRecord) -> bool:
+    """A logging filter: False for asyncio's report of a TensorStore read nobody awaited."""
+    if not record.getMessage().startswith("Future exception was never retrieved"):
+        return True
+    value = record.exc_info[1] if record.exc_info else None
+    return not (value is not None and "tensorstore_spec" in str(value))
 
 
 def one_line(e: BaseException) -> str:
