@@ -49,7 +49,7 @@ def main() -> None:
 
     speeds = [float(v) for v in args.speeds.split(",")]
     forces = [float(v) for v in args.forces.split(",")]
-    env = make_env(args.task, action_space="cartesian", start_qpos=ALIGNED_20MM,
+    env = make_env(task=args.task, action_space="cartesian", start_qpos=ALIGNED_20MM,
                    hole_lateral_error=0.002, admittance=args.admittance, hole_chamfer=args.chamfer,
                    max_episode_steps=args.steps + 10)
     n = len(speeds) + len(forces)

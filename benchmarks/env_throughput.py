@@ -41,7 +41,7 @@ def _time(fn, *args, repeats: int):
 
 
 def bench(task: str, num_envs: int, steps: int, repeats: int) -> dict:
-    env = make_env(task)
+    env = make_env(task=task)
     substeps = env.config.substeps
     keys = jax.random.split(jax.random.PRNGKey(0), num_envs)
     state = jax.jit(jax.vmap(env.reset))(keys)

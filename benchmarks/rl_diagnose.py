@@ -22,8 +22,9 @@ import jax.numpy as jnp
 import numpy as np
 
 from mjx_assembly.agents.algorithms import layout_for_env, make_model
+from mjx_assembly.env.assembly import make_env
 from mjx_assembly.train.config import preset
-from mjx_assembly.train.trainer import build_env, make_train, seed_key
+from mjx_assembly.train.trainer import make_train, seed_key
 from rl_sweep import parse_variant
 
 
@@ -84,11 +85,9 @@ def main() -> None:
     p.add_argument("--actor", help="pickle of the trained actor parameters: written after training, "
                                    "or read (and no training) if it exists")
     args = p.parse_args()
-    _, fields, env_fields = parse_variant(args.variant)
-    if env_fields:
-        fields = {**fields, "env_overrides": tuple(env_fields.items())}
-    config = preset(args.preset, **fields)
-    env = build_env(config)
+    _, settings = parse_variant(args.variant)
+    config = preset(args.preset, **settings)
+    env = make_env(config.env)
     init, run_chunk = make_train(config, env)
     if args.actor and os.path.exists(args.actor):
         with open(args.actor, "rb") as f:
@@ -105,11 +104,11 @@ def main() -> None:
         if args.actor:
             with open(args.actor, "wb") as f:
                 pickle.dump(actor_params, f)
-    model = make_model(config, layout_for_env(config.algo, env), env.obs_size, env.action_size)
-    eval_env = build_env(config.replace(env_overrides=config.env_overrides + (("curriculum_paper_prob", 0.0),)))
+    model = make_model(config.agent, layout_for_env(config.agent.algo, env), env.obs_size, env.action_size)
+    eval_env = make_env(config.env, curriculum_paper_prob=0.0)
     bands = [(0.0, 0.25), (0.25, 0.5), (0.5, 0.525), (0.525, 0.55), (0.55, 0.6), (0.6, 0.75),
              (0.75, 1.01)]
-    out = rollout(eval_env, model.policy, actor_params, 1.0, args.trials, config.max_episode_steps)
+    out = rollout(eval_env, model.policy, actor_params, 1.0, args.trials, config.env.max_episode_steps)
     for row in summarize(*out, bands):
         print("band", {k: (round(v, 3) if isinstance(v, float) else v) for k, v in row.items()}, flush=True)
 

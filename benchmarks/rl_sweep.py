@@ -3,9 +3,10 @@
     python benchmarks/rl_sweep.py --preset cpu_rl --chunks 40 \
         --variant base --variant lr3e-4:actor_lr=3e-4 --variant pen:action_penalty=0.1
 
-A variant is NAME or NAME:FIELD=VALUE,FIELD=VALUE with TrainConfig fields, or env.FIELD for EnvConfig
-fields. Variants run one after another (each compiles once), for a fixed number of chunks or
-seconds; every variant is a run directory OUT/NAME (config.json, metrics.jsonl: plots and the
+A variant is NAME or NAME:SETTING=VALUE,SETTING=VALUE with any setting of the run config by name
+(``env.FIELD`` for an EnvConfig field reads the same as ``FIELD``), and ``experiment=N`` for the hole
+pose of experiment N (Sec 5.3), which settings after it in the variant may change. Variants run one
+after another (each compiles once), for a fixed number of chunks or seconds; every variant is a run directory OUT/NAME (config.json, metrics.jsonl: plots and the
 notebook read it) and the last lines print one row per variant
 (noise-free success from the paper's start, curriculum difficulty, chunks and seconds to 90%).
 """
@@ -20,33 +21,33 @@ import time
 import jax
 import numpy as np
 
+from mjx_assembly.commands.train import CONFIG_FLAGS
+from mjx_assembly.env.assembly import make_env
+from mjx_assembly.env.config import experiment_settings
 from mjx_assembly.train.config import preset
-from mjx_assembly.train.trainer import LEVEL_SUCCESS, build_env, chunk_row, make_train, seed_key
+from mjx_assembly.train.trainer import LEVEL_SUCCESS, chunk_row, make_train, seed_key
 from mjx_assembly.viz.plots import load_run, solved_at
 
 
-def parse_variant(text: str) -> tuple[str, dict, dict]:
+def parse_variant(text: str) -> tuple[str, dict]:
     name, _, rest = text.partition(":")
-    fields, env = {}, {}
+    settings = {}
     for item in filter(None, rest.split(",")):
         key, value = item.split("=", 1)
         try:
             value = json.loads(value)
         except json.JSONDecodeError:
             pass
-        if key.startswith("env."):
-            env[key[4:]] = value
+        if key == "experiment":
+            settings.update(experiment_settings(int(value)))
         else:
-            fields[key] = value
-    return name, fields, env
+            settings[key.removeprefix("env.")] = tuple(value) if isinstance(value, list) else value
+    return name, settings
 
 
-def run_variant(preset_name: str, fields: dict, env_fields: dict, chunks: int, seconds: float,
-                run_dir: str) -> dict:
-    if env_fields:
-        fields = {**fields, "env_overrides": tuple(env_fields.items())}
-    config = preset(preset_name, **fields)
-    env = build_env(config)
+def run_variant(preset_name: str, settings: dict, chunks: int, seconds: float, run_dir: str) -> dict:
+    config = preset(preset_name, **settings)
+    env = make_env(config.env)
     init, run_chunk = make_train(config, env)
     t0 = time.time()
     state = jax.jit(init)(seed_key(config))
@@ -93,13 +94,19 @@ def run_variant(preset_name: str, fields: dict, env_fields: dict, chunks: int, s
 
 
 def train_flags(text: str) -> list[str]:
-    """A variant as train.py flags: ``--field-name VALUE`` and ``--env FIELD=VALUE``."""
-    _, fields, env_fields = parse_variant(text)
+    """A variant as train.py flags: ``--experiment N``, ``--setting-name VALUE``, and ``--env
+    FIELD=VALUE`` for an env field without a flag of its own."""
+    _, _, rest = text.partition(":")
     flags = []
-    for key, value in fields.items():
-        flags += ["--" + key.replace("_", "-"), str(value).lower() if isinstance(value, bool) else str(value)]
-    for key, value in env_fields.items():
-        flags += ["--env", f"{key}={json.dumps(value)}"]
+    for item in filter(None, rest.split(",")):
+        key, value = item.split("=", 1)
+        key, flag = key.removeprefix("env."), "--" + key.removeprefix("env.").replace("_", "-")
+        if key == "experiment":
+            flags += ["--experiment", value]
+        elif flag in CONFIG_FLAGS:
+            flags += [flag, value.lower() if value in ("true", "false", "True", "False") else value.strip('"')]
+        else:
+            flags += ["--env", f"{key}={value}"]
     return flags
 
 
@@ -137,9 +144,9 @@ def main() -> None:
     os.makedirs(args.out, exist_ok=True)
     results = {}
     for text in args.variant or ["base"]:
-        name, fields, env_fields = parse_variant(text)
-        results[name] = {"spec": text, **run_variant(args.preset, fields, env_fields, args.chunks,
-                                                     args.seconds, os.path.join(args.out, name))}
+        name, settings = parse_variant(text)
+        results[name] = {"spec": text, **run_variant(args.preset, settings, args.chunks, args.seconds,
+                                                     os.path.join(args.out, name))}
         # One file per variant: several sweep processes may share OUT.
         with open(os.path.join(args.out, name, "result.json"), "w") as f:
             json.dump(results[name], f, indent=1)

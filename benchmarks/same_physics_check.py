@@ -22,7 +22,7 @@ def main() -> None:
     parser.add_argument("--steps", type=int, default=10)
     parser.add_argument("--task", choices=("square", "round"), default="square")
     args = parser.parse_args()
-    env = make_env(args.task)
+    env = make_env(task=args.task)
     state = jax.jit(jax.vmap(env.reset))(jax.random.split(jax.random.PRNGKey(0), args.envs))
     data, target = state.data, state.info["target"]
     lower, upper = env.joint_range[:, 0], env.joint_range[:, 1]

@@ -32,7 +32,7 @@ import jax  # noqa: E402
 
 from mjx_assembly.train import distributed as D  # noqa: E402
 from mjx_assembly.train.config import preset  # noqa: E402
-from mjx_assembly.train.trainer import build_env  # noqa: E402
+from mjx_assembly.env.assembly import make_env  # noqa: E402
 
 
 def measure(config, env, num_devices: int, repeats: int) -> dict:
@@ -81,7 +81,7 @@ def main() -> None:
     base = preset(args.preset, algo=args.algo, **({"backend": args.backend} if args.backend else {}))
     envs = args.envs or base.num_envs
     batch = args.batch or base.batch_size
-    env = build_env(base)
+    env = make_env(base.env)
     rows = []
     for n in counts:
         scale = n if args.mode == "weak" else 1
@@ -96,7 +96,7 @@ def main() -> None:
 
     one = rows[0] if rows[0]["devices"] == 1 else None
     dev = jax.devices()[0]
-    print(f"\n{args.mode} scaling, {args.algo}, preset {args.preset} ({base.backend}), "
+    print(f"\n{args.mode} scaling, {args.algo}, preset {args.preset} ({base.env.backend}), "
           f"{jax.device_count()} x {dev.device_kind} ({jax.default_backend()}), jax {jax.__version__}; "
           f"{'per device' if args.mode == 'weak' else 'global'}: {envs} envs, batch {batch}, "
           f"{base.updates_per_step} updates per vector step, {args.steps_per_chunk} steps per chunk\n")

@@ -27,7 +27,8 @@ import jax.numpy as jnp  # noqa: E402
 
 from mjx_assembly.agents.algorithms import Nets, layout_for_env, make_model  # noqa: E402
 from mjx_assembly.train.config import preset  # noqa: E402
-from mjx_assembly.train.trainer import build_env, make_train, make_updates  # noqa: E402
+from mjx_assembly.env.assembly import make_env  # noqa: E402
+from mjx_assembly.train.trainer import make_train, make_updates  # noqa: E402
 
 
 def env_alone(env, num_envs: int, steps: int, repeats: int) -> tuple[float, float]:
@@ -83,7 +84,8 @@ def updates_alone(config, env, state, repeats: int) -> float:
     own ``make_updates`` step on the replay of ``state`` (one seed), without stepping the envs."""
     if config.num_seeds != 1:
         raise SystemExit("updates_alone measures one seed; run with the preset's num_seeds = 1")
-    model = make_model(config, layout_for_env(config.algo, env), int(env.obs_size), int(env.action_size))
+    model = make_model(config.agent, layout_for_env(config.agent.algo, env), int(env.obs_size),
+                       int(env.action_size))
     updates = make_updates(config, model)
 
     def run(nets, key):
@@ -124,12 +126,12 @@ def main() -> None:
         if args.backend:
             overrides["backend"] = args.backend
         config = preset(args.preset, **overrides)
-        env = build_env(config)
+        env = make_env(config.env)
         env_compile, env_sps = env_alone(env, n, args.steps_per_chunk, args.repeats)
         train_compile, train_sps, ups, state = training(config, env, args.repeats)
         chunk_s = config.steps_per_chunk * n / train_sps
         updates_s = updates_alone(config, env, state, args.repeats)
-        rows.append(dict(device=str(jax.devices()[0].device_kind), backend=config.backend, algo=args.algo,
+        rows.append(dict(device=str(jax.devices()[0].device_kind), backend=config.env.backend, algo=args.algo,
                          num_envs=n, batch_size=config.batch_size, updates_per_step=config.updates_per_step,
                          env_steps_per_sec=env_sps, train_env_steps_per_sec=train_sps,
                          updates_per_sec=ups, train_chunk_s=chunk_s, updates_alone_chunk_s=updates_s,

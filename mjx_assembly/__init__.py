@@ -11,9 +11,9 @@ The package's parts, each a folder that imports only the ones listed before it:
 - ``viz/``: plots, videos and the viewer;
 - ``commands/``: train.py's and eval.py's command lines, which may use any part.
 
-Top-level modules (``names``, ``cli_fields``, ``console``, ``inference``, ``_quiet``) import nothing
-of the package. Importing ``mjx_assembly`` loads none of its parts: the names below are looked up
-on first use, so ``import mjx_assembly`` stays free of MuJoCo and JAX.
+Top-level modules (``names``, ``configs``, ``cli_fields``, ``console``, ``inference``, ``_quiet``)
+import nothing of the package. Importing ``mjx_assembly`` loads none of its parts: the names below
+are looked up on first use, so ``import mjx_assembly`` stays free of MuJoCo and JAX.
 """
 
 from __future__ import annotations
@@ -27,7 +27,7 @@ _EXPORTS = {
     "AssemblyEnv": "mjx_assembly.env.assembly",
     "State": "mjx_assembly.env.assembly",
     "make_env": "mjx_assembly.env.assembly",
-    "ConfigError": "mjx_assembly.env.config",
+    "ConfigError": "mjx_assembly.configs",
     "EnvConfig": "mjx_assembly.env.config",
     "experiment_config": "mjx_assembly.env.config",
 }

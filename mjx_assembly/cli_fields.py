@@ -1,6 +1,6 @@
 """Command-line flags generated from a config dataclass: its fields, types and attribute docstrings.
 
-The docstring under each field of ``TrainConfig`` is the one description of that setting, so
+The docstring under each field of a config dataclass is the one description of that setting, so
 train.py's ``--help`` is built from it rather than from a second, hand-kept table that drifts.
 Python keeps no attribute docstrings at run time; they are read once from the class source.
 """
@@ -17,7 +17,7 @@ import re
 import sys
 import textwrap
 import typing
-from typing import Any, Literal
+from typing import Any, Collection, Literal
 
 
 class OneLineParser(argparse.ArgumentParser):
@@ -87,15 +87,18 @@ def _help_text(doc: str, fields: set[str]) -> str:
     return text.replace("%", "%%")  # argparse %-formats help strings
 
 
-def field_flags(cls: type, exclude: tuple[str, ...] = ()) -> list[FieldFlag]:
-    """A flag per field of ``cls`` (in declaration order) whose type has a command-line form."""
+def field_flags(cls: type, only: Collection[str] | None = None, exclude: Collection[str] = (),
+                flagged: Collection[str] = ()) -> list[FieldFlag]:
+    """A flag per field of ``cls`` (in declaration order; of ``only`` those if given, none of
+    ``exclude``) whose type has a command-line form. A ``name`` in a docstring reads as its flag
+    for the fields that get one here and for the names in ``flagged`` (other configs' flags)."""
     hints = typing.get_type_hints(cls)
     docs = attribute_docstrings(cls)
-    names = {f.name for f in dataclasses.fields(cls)}
+    fields = [f for f in dataclasses.fields(cls)
+              if (only is None or f.name in only) and f.name not in exclude]
+    names = {f.name for f in fields} | set(flagged)
     flags = []
-    for f in dataclasses.fields(cls):
-        if f.name in exclude:
-            continue
+    for f in fields:
         typ, choices = _flag_type(hints[f.name])
         help_text = _help_text(docs.get(f.name, ""), names)
         if typ is bool:

@@ -31,6 +31,33 @@ as ``reward/<term>``."""
 REWARD_PARTS = ("r_L", "r_z", "r_in", "in_virtual_space")
 """Parts of R_1 logged for diagnosis as ``reward_part/<part>`` (not summed again)."""
 
+# --- what the learner logs (metrics.jsonl, one row per chunk) -------------------------------------
+
+CRITIC_GLOBAL_KEY = "loss/critic_global"
+CRITIC_LOCAL_KEY = "loss/critic_local"
+ACTOR_KEY = "loss/actor"
+Q_MEAN_KEY = "q/mean"
+LOSS_KEYS = (CRITIC_GLOBAL_KEY, CRITIC_LOCAL_KEY, ACTOR_KEY, Q_MEAN_KEY)
+"""What every update reports: the critics' TD losses, the total actor loss, the mean Q of the
+batch (averaged over a chunk's updates; null before the first update)."""
+
+BC_KEYS = ("loss/bc", "bc/weight", "bc/q_filter_kept")
+"""What an update with behaviour cloning (``bc_weight > 0``) reports besides: the cloning loss,
+its weight and the share of labels the Q-filter kept."""
+
+ACTION_PENALTY_KEY = "loss/action_penalty"
+SATURATION_PENALTY_KEY = "loss/saturation_penalty"
+
+EPISODE_ENDS = ("success", "collision", "out_of_workspace", "nan")
+"""The end flags of an env episode (``State.metrics``; 'nan': the physics blew up), each logged
+per chunk as ``<end>_rate``. An episode that ends with none of them was truncated."""
+
+CHUNK_KEYS = ("chunk", "episodes", "env_steps", "wall_time", "env_steps_per_sec",
+              "mean_episode_return", "cumulative_average_return", "success_rate", "collision_rate",
+              "out_of_workspace_rate", "episode_length", *LOSS_KEYS)
+"""Keys present in every row of metrics.jsonl (besides ``reward/<term>`` and the optional
+groups: ``learner_*``, ``greedy_*``, ``curriculum_*``)."""
+
 # --- display names ----------------------------------------------------------------------------------
 
 ALGO_DISPLAY = {"dmddpg": "DMDDPG", "maddpg": "MADDPG", "ddpg": "DDPG"}

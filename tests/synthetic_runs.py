@@ -19,7 +19,8 @@ def synthetic_run(path: str, algo: str = "dmddpg", task: str = "square", num_see
     rng = np.random.default_rng(seed)
     os.makedirs(path, exist_ok=True)
     with open(os.path.join(path, "config.json"), "w") as f:
-        json.dump({"preset": "synthetic", "config": {"algo": algo, "task": task, "num_seeds": num_seeds}}, f)
+        json.dump({"preset": "synthetic", "config": {"agent": {"algo": algo}, "env": {"task": task},
+                                                  "num_seeds": num_seeds}}, f)
     # Per-seed progress with a little seed-to-seed variation.
     rates = speed * (1.0 + 0.2 * rng.standard_normal(num_seeds)) / max(chunks / 4, 1)
     return_sum = np.zeros(num_seeds)

@@ -7,19 +7,18 @@ import functools
 import jax
 import jax.numpy as jnp
 import numpy as np
-import pytest
 
 from fake_env import FakeEnv
-from mjx_assembly.agents.algorithms import (agent_actions, agent_obs, joint_action, layout_for_env, make_model,
-                                     soft_update)
-from mjx_assembly.train.config import TrainConfig
+from mjx_assembly.agents.algorithms import (agent_actions, agent_obs, joint_action, layout_for_env,
+                                            make_layout, make_model, soft_update)
+from mjx_assembly.agents.config import AgentConfig
 from mjx_assembly.agents.types import Batch
 
 ENV = FakeEnv()
 
 
-def _config(**kw) -> TrainConfig:
-    return TrainConfig(backend="kinematic", hidden_width=16, num_envs=2, batch_size=8, **kw)
+def _config(**kw) -> AgentConfig:
+    return AgentConfig(hidden_width=16, **kw)
 
 
 def _batch(key, batch_size=8) -> Batch:
@@ -66,7 +65,6 @@ def test_layouts_partition_state_and_actions():
 
 
 def test_uneven_agent_observations_are_zero_padded():
-    from mjx_assembly.agents.algorithms import make_layout
     layout = make_layout(True, 5, (np.array([0, 1]), np.array([2, 3, 4])), ((0, 1, 2), (3, 4, 5)))
     o = agent_obs(layout, jnp.arange(1.0, 6.0))
     np.testing.assert_array_equal(o, [[1, 2, 0], [3, 4, 5]])

@@ -11,12 +11,13 @@ import numpy as np
 import pytest
 
 from mjx_assembly import make_env
+from mjx_assembly.agents.networks import Actor, actor_logits
+from mjx_assembly.configs import ConfigError
 from mjx_assembly.env import kinematics, rewards
-from mjx_assembly.env.config import ConfigError, EnvConfig
+from mjx_assembly.env.config import EnvConfig
 from mjx_assembly.eval.config import eval_env_config
 from mjx_assembly.train.config import preset
 from mjx_assembly.train.trainer import make_train
-
 from test_kinematics import _mdh_chain
 
 # The toy with the curriculum and a drawn hole pose (the gpu_rl ranges), few envs.
@@ -27,7 +28,7 @@ CURRICULUM_ENV = dict(backend="kinematic", action_space="cartesian", obs_relativ
 
 @pytest.fixture(scope="module")
 def env():
-    return make_env("square", **CURRICULUM_ENV)
+    return make_env(task="square", **CURRICULUM_ENV)
 
 
 @pytest.fixture(scope="module")
@@ -109,7 +110,7 @@ def test_auto_reset_keeps_the_difficulty(env, reset_at):
 
 
 def test_evaluation_starts_at_the_paper_pose():
-    cfg = preset("gpu_rl").env_config()
+    cfg = preset("gpu_rl").env
     assert cfg.start_curriculum
     for experiment in (1, 2, 3, 4):
         assert not eval_env_config(cfg, experiment).start_curriculum
@@ -118,10 +119,10 @@ def test_evaluation_starts_at_the_paper_pose():
 @pytest.mark.parametrize("name", ["cpu_rl", "gpu_rl"])
 def test_reward_only_presets_have_no_expert(name):
     config = preset(name)
-    assert config.expert_fraction == 0 and config.bc_weight == 0 and not config.uses_expert
+    assert config.expert_fraction == 0 and config.agent.bc_weight == 0 and not config.uses_expert
     d = config.to_dict()
-    assert d["expert_fraction"] == 0 and d["bc_weight"] == 0
-    assert d["env_overrides"]["start_curriculum"] is True
+    assert d["expert_fraction"] == 0 and d["agent"]["bc_weight"] == 0
+    assert d["env"]["start_curriculum"] is True
 
 
 def test_curriculum_config_errors():
@@ -139,7 +140,7 @@ def test_trainer_moves_the_difficulty_and_stores_no_expert_label():
     config = preset("cpu_rl", num_envs=8, hidden_width=16, batch_size=16, updates_per_step=1,
                     steps_per_chunk=4, warmup_steps=8, replay_capacity=200, greedy_fraction=0.25,
                     curriculum_min_episodes=1, curriculum_promote=0.0, curriculum_demote=0.0)
-    env = make_env(config=config.env_config())
+    env = make_env(config.env)
     init, run_chunk = make_train(config, env)
     state = jax.jit(init)(jax.random.PRNGKey(0))
     assert state.replay.data.expert_action is None
@@ -153,14 +154,17 @@ def test_trainer_moves_the_difficulty_and_stores_no_expert_label():
 
 
 def test_make_env_builds_the_env_its_config_names():
-    env = make_env(config=EnvConfig(task="round", backend="kinematic"))
-    assert env.config.task == "round"
-    assert env.config.hole_width == pytest.approx(0.0408)
-    assert make_env("square", config=EnvConfig(task="round", backend="kinematic")).config.task == "square"
+    config = EnvConfig(task="round", backend="kinematic")
+    env = make_env(config)
+    assert env.config == config and env.config.hole_width == pytest.approx(0.0408)
+    assert make_env(task="round", backend="kinematic") is env  # one env per config
+    assert make_env(config, max_episode_steps=7).config == config.replace(max_episode_steps=7)
+    with pytest.raises(TypeError, match="EnvConfig"):
+        make_env("round")
 
 
 def test_fine_rotation_step_near_the_hole_only(env, reset_at):
-    fine = make_env("square", backend="kinematic", action_space="cartesian",
+    fine = make_env(task="square", backend="kinematic", action_space="cartesian",
                     fine_lateral_step=0.0002, fine_rotation_step=math.radians(0.1))
     s = reset_at(jax.random.split(jax.random.PRNGKey(3), 2), jnp.float32(0.0), jnp.float32(0.0))
     hole_pos, hole_rot = s.info["hole_pos"][0], s.info["hole_rot"][0]
@@ -173,8 +177,6 @@ def test_fine_rotation_step_near_the_hole_only(env, reset_at):
 
 
 def test_actor_logits_are_the_actor_before_its_tanh():
-    from mjx_assembly.agents.networks import Actor, actor_logits
-
     actor = Actor(action_size=3, hidden_width=16)
     params = actor.init(jax.random.PRNGKey(0), jnp.zeros(7))
     obs = 3.0 * jax.random.normal(jax.random.PRNGKey(1), (5, 7))
@@ -183,7 +185,7 @@ def test_actor_logits_are_the_actor_before_its_tanh():
 
 def test_top_angle_turns_the_starts_above_the_entrance_only():
     top = math.radians(10.0)
-    env_t = make_env("square", **CURRICULUM_ENV, curriculum_top_angle=top)
+    env_t = make_env(task="square", **CURRICULUM_ENV, curriculum_top_angle=top)
     one = lambda key: env_t.reset_with_hole(*env_t.reset_inputs(key), difficulty=jnp.float32(0.5),
                                              paper_prob=jnp.float32(0.0))
     s = jax.jit(jax.vmap(one))(jax.random.split(jax.random.PRNGKey(3), 128))

@@ -18,6 +18,7 @@ import jax.numpy as jnp
 import pytest
 
 from fake_env import FakeEnv
+from mjx_assembly.commands import train
 from mjx_assembly.train import distributed as D
 from mjx_assembly.train.config import TrainConfig
 from mjx_assembly.train.trainer import make_train
@@ -49,8 +50,8 @@ from mjx_assembly.train import distributed as D
 from mjx_assembly.train.config import TrainConfig
 from mjx_assembly.train.trainer import make_train
 assert jax.device_count() == 2, jax.devices()
-cfg = TrainConfig(backend="kinematic", num_envs=4, hidden_width=16, batch_size=8, updates_per_step=2,
-                  warmup_steps=8, replay_capacity=80, steps_per_chunk=6)
+cfg = TrainConfig().replace(backend="kinematic", num_envs=4, hidden_width=16, batch_size=8,
+                            updates_per_step=2, warmup_steps=8, replay_capacity=80, steps_per_chunk=6)
 env = FakeEnv()
 key = jax.random.PRNGKey(3)
 
@@ -63,7 +64,7 @@ def _tiny(**kw) -> TrainConfig:
     base = dict(backend="kinematic", num_envs=4, hidden_width=16, batch_size=8, updates_per_step=2,
                 warmup_steps=8, replay_capacity=80, steps_per_chunk=6)
     base.update(kw)
-    return TrainConfig(**base)
+    return TrainConfig().replace(**base)
 
 
 # --- in-process -----------------------------------------------------------------------------------
@@ -121,9 +122,6 @@ def test_device_count_errors_are_clear():
     (["--devices", "two"], "--devices"),
 ])
 def test_bad_devices_flag_exits_2_with_one_line(flags, text, capsys, tmp_path):
-    sys.path.insert(0, ROOT)
-    from mjx_assembly.commands import train
-
     with pytest.raises(SystemExit) as exit_info:
         train.main(["--backend", "kinematic", "--num-envs", "2", "--batch-size", "8", "--no-progress",
                     "--out", str(tmp_path / "run"), *flags])
@@ -170,9 +168,9 @@ assert "all-gather" not in hlo, [l for l in hlo.splitlines() if "all-gather" in 
 # One update on a fixed global batch: sharded along B on 2 devices vs on one device.
 from mjx_assembly.agents.algorithms import Nets, layout_for_env, make_model
 from mjx_assembly.agents import replay
-model = make_model(cfg, layout_for_env(cfg.algo, env), env.obs_size, env.action_size)
+model = make_model(cfg.agent, layout_for_env(cfg.agent.algo, env), env.obs_size, env.action_size)
 nets = Nets(s2.actor, s2.global_critic, s2.local_critic)
-batch = replay.sample(jax.device_get(s2.replay), jax.random.PRNGKey(7), 8, cfg.gamma, 1)
+batch = replay.sample(jax.device_get(s2.replay), jax.random.PRNGKey(7), 8, cfg.env.gamma, 1)
 nets, batch = jax.device_get((nets, batch))
 upd = lambda n, b: model.update(n, b, jax.random.PRNGKey(1), jnp.int32(0))
 single = jax.jit(upd)(nets, batch)

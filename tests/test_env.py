@@ -2,12 +2,13 @@
 
 import math
 
+from jax import lax
 import jax
 import jax.numpy as jnp
+from mujoco import mjx
 import mujoco
 import numpy as np
 import pytest
-from mujoco import mjx
 
 from mjx_assembly import ConfigError, EnvConfig, make_env
 from mjx_assembly.env import kinematics
@@ -16,12 +17,12 @@ from mjx_assembly.env.expert import make_expert
 
 @pytest.fixture(scope="module")
 def kin_env():
-    return make_env("square", backend="kinematic", max_episode_steps=200)
+    return make_env(task="square", backend="kinematic", max_episode_steps=200)
 
 
 @pytest.fixture(scope="module")
 def mjx_env():
-    return make_env("square")
+    return make_env(task="square")
 
 
 @pytest.fixture(scope="module")
@@ -31,7 +32,7 @@ def mjx_step(mjx_env):
 
 def _aligned_qpos(env, depth):
     """Joint angles with the tip ``depth`` m inside the bore, from a kinematic expert rollout."""
-    kin = make_env(env.config.task, backend="kinematic", success_depth=depth, max_episode_steps=200)
+    kin = make_env(env.config, backend="kinematic", success_depth=depth, max_episode_steps=200)
     policy = make_expert(kin)
     state = kin.reset(jax.random.PRNGKey(0))
     step = jax.jit(lambda s: kin.step(s, policy(s)))
@@ -45,13 +46,13 @@ def _aligned_qpos(env, depth):
 
 def test_bad_inputs():
     with pytest.raises(ConfigError, match="task"):
-        make_env("hexagon")
+        make_env(task="hexagon")
     with pytest.raises(ConfigError, match="lambda_z"):
-        make_env("square", lambda_z=1.5)
+        make_env(task="square", lambda_z=1.5)
     with pytest.raises(ConfigError, match="physics_dt"):
-        make_env("square", physics_dt=0.003)
+        make_env(task="square", physics_dt=0.003)
     with pytest.raises(TypeError, match="no_such_field"):
-        make_env("square", no_such_field=1)
+        make_env(task="square", no_such_field=1)
     with pytest.raises(ConfigError, match="success_depth"):
         EnvConfig(success_depth=0.2)
 
@@ -80,7 +81,7 @@ def test_state_shapes_and_dtypes_vmapped(kin_env):
 
 
 def test_observation_extras():
-    env = make_env("round", backend="kinematic", obs_joint_angles=True, obs_relative_pose=True)
+    env = make_env(task="round", backend="kinematic", obs_joint_angles=True, obs_relative_pose=True)
     assert env.obs_size == 15 + 6 + 12
     o1, o2 = env.agent_obs_indices
     joints = env.obs_layout["joint_angles"]
@@ -102,7 +103,7 @@ def test_nan_action_is_clipped_and_counted(kin_env):
 
 
 def test_truncation_is_not_termination():
-    env = make_env("square", backend="kinematic", max_episode_steps=3)
+    env = make_env(task="square", backend="kinematic", max_episode_steps=3)
     state = env.reset(jax.random.PRNGKey(0))
     for _ in range(3):
         state = env.step(state, jnp.zeros(6))
@@ -187,7 +188,7 @@ def test_cartesian_actions_move_the_tip_along_the_hole_axes():
     # Start over the hole, away from the paper's start pose: θ5 = 0 there is a wrist singularity,
     # where joint 1's turn of the tool cannot be undone and a pure translation is infeasible.
     aligned = tuple(math.radians(a) for a in (0.0, 16.9, -13.9, 0.0, 87.0, 0.0))
-    env = make_env("square", backend="kinematic", action_space="cartesian", start_qpos=aligned,
+    env = make_env(task="square", backend="kinematic", action_space="cartesian", start_qpos=aligned,
                    hole_tilt=math.radians(10), kinematic_walls=False)
     state = env.reset(jax.random.PRNGKey(0))
     hole_rot = state.info["hole_rot"]
@@ -218,16 +219,16 @@ def test_cartesian_actions_move_the_tip_along_the_hole_axes():
     np.testing.assert_allclose(np.asarray(kinematics.tip_jacobian(state.info["target"]) @ dq),
                                np.asarray(twist), atol=1e-5)
     with pytest.raises(ConfigError, match="action_space"):
-        make_env("square", action_space="polar")
+        make_env(task="square", action_space="polar")
     with pytest.raises(ConfigError, match="max_translation_step"):
-        make_env("square", action_space="cartesian", max_translation_step=0.2)
+        make_env(task="square", action_space="cartesian", max_translation_step=0.2)
 
 
 def test_fine_lateral_step_near_the_hole_only():
     """fine_lateral_step: sideways action units are fine on the axis just above the entrance, ramp
     back to coarse beyond twice the radius, and the axial and rotational units never change."""
     aligned = jnp.asarray([math.radians(a) for a in (0.0, 16.9, -13.9, 0.0, 87.0, 0.0)])
-    env = make_env("square", backend="kinematic", action_space="cartesian", fine_lateral_step=0.001)
+    env = make_env(task="square", backend="kinematic", action_space="cartesian", fine_lateral_step=0.001)
     tip, _ = kinematics.tip_pose(aligned)
     hole_rot = jnp.eye(3)
     coarse, fine = env.config.max_translation_step, 0.001
@@ -246,7 +247,7 @@ def test_fine_lateral_step_near_the_hole_only():
     np.testing.assert_allclose(np.asarray(kinematics.tip_jacobian(aligned) @ dq)[:3], [3e-4, 0, 0],
                                atol=3e-6)
     with pytest.raises(ConfigError, match="fine_lateral_step"):
-        make_env("square", action_space="cartesian", fine_lateral_step=0.02)
+        make_env(task="square", action_space="cartesian", fine_lateral_step=0.02)
 
 
 def _dot_precisions(jaxpr) -> list:
@@ -267,9 +268,7 @@ def _dot_precisions(jaxpr) -> list:
 def test_env_and_expert_trace_full_float32_matmuls(backend):
     """GPUs default float32 matmuls to TF32, which broke the round-hole expert on an H100 (0/256);
     every product the physics, kinematics and expert trace must ask for full float32."""
-    from jax import lax
-
-    env = make_env("round", backend=backend, action_space="cartesian")
+    env = make_env(task="round", backend=backend, action_space="cartesian")
     state = env.reset(jax.random.PRNGKey(0))
     expert = make_expert(env)
     for fn, args in ((env.step, (state, jnp.zeros(6))), (env.reset, (jax.random.PRNGKey(1),)),

@@ -8,18 +8,22 @@ import math
 import os
 
 import jax
-import jax.numpy as jnp
 import numpy as np
 import pytest
 
+from mjx_assembly import make_env
+from mjx_assembly.env.config import EnvConfig
 from mjx_assembly.eval.config import eval_env_config, EvalConfig
+from mjx_assembly.eval.export import export_policy
 from mjx_assembly.eval.policies import expert_policy, load_run
 from mjx_assembly.eval.rollout import compile_rollout, evaluate_policy
 from mjx_assembly.eval.statistics import summarize
 from mjx_assembly.eval.tables import markdown_table, table4, table6, text_table
 from mjx_assembly.eval.writers import trial_rows, write_outputs
 from mjx_assembly.names import OUTCOMES
-from mjx_assembly.env.config import EnvConfig
+from mjx_assembly.train.checkpoint import Checkpointer
+from mjx_assembly.train.config import preset
+from mjx_assembly.train.trainer import make_train, seed_key
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
@@ -32,10 +36,8 @@ def _eval_py():
 
 
 def _expert_eval(experiment, task="square", backend="kinematic", trials=3, **kw):
-    from mjx_assembly import make_env
-
     cfg = eval_env_config(EnvConfig(task=task, backend=backend), experiment)
-    env = make_env(task, config=cfg)
+    env = make_env(cfg)
     records = evaluate_policy(env, expert_policy(env), EvalConfig(trials=trials, **kw))
     return env, records, summarize(records, cfg.control_dt)
 
@@ -60,10 +62,8 @@ def test_expert_success_rate_reproduced_kinematic(experiment, task):
 def test_one_compiled_rollout_serves_another_experiment():
     """Experiment 4's trials on experiment 1's env and compiled rollout, with experiment 4's hole
     poses, equal the trials run on experiment 4's own env (what eval.py relies on to compile once)."""
-    from mjx_assembly import make_env
-
     config = EvalConfig(trials=3)
-    env_1 = make_env("round", config=eval_env_config(EnvConfig(task="round", backend="kinematic"), 1))
+    env_1 = make_env(eval_env_config(EnvConfig(task="round", backend="kinematic"), 1))
     env_4, own, _ = _expert_eval(4, "round", trials=3)
     policy = expert_policy(env_1)
     compiled = compile_rollout(env_1, policy, config)
@@ -168,14 +168,10 @@ def test_write_outputs(tmp_path):
 @pytest.fixture(scope="module")
 def tiny_run(tmp_path_factory):
     """A real train.py-style run directory: config.json + an orbax checkpoint of an untrained learner."""
-    from mjx_assembly.train.checkpoint import Checkpointer
-    from mjx_assembly.train.config import preset
-    from mjx_assembly.train.trainer import build_env, make_train, seed_key
-
     run_dir = str(tmp_path_factory.mktemp("run") / "dmddpg_tiny")
     config = preset("cpu", num_envs=2, replay_capacity=64, warmup_steps=2, hidden_width=16,
                     steps_per_chunk=2, max_episode_steps=20)
-    env = build_env(config)
+    env = make_env(config.env)
     init, _ = make_train(config, env)
     state = jax.jit(init)(seed_key(config))
     config_json = {"preset": "cpu", "config": config.to_dict()}
@@ -203,8 +199,6 @@ def test_load_run_restores_the_actor(tiny_run):
 
 def test_exported_policy_is_small_and_loads_the_same_actor(tiny_run, tmp_path):
     """checkpointing.export_policy: the shippable actor-only copy restores the same parameters."""
-    from mjx_assembly.eval.export import export_policy
-
     run_dir, state, _ = tiny_run
     out = str(tmp_path / "exported")
     assert export_policy(run_dir, out) == 1
@@ -229,7 +223,7 @@ def test_eval_cli_on_checkpoint(tiny_run, tmp_path, capsys):
     data = json.load(open(out / "eval.json"))
     (result,) = data["results"]
     assert result["run"] == run_dir and result["checkpoint_step"] == 1
-    assert result["train_config"]["algo"] == "dmddpg"
+    assert result["train_config"]["agent"]["algo"] == "dmddpg"
     assert result["env_config"]["max_episode_steps"] == 20
     assert result["summary"]["trials"] == 2
     assert len(list(csv.DictReader(open(out / "trials.csv")))) == 2
@@ -257,7 +251,7 @@ def test_bad_checkpoints_exit_2_one_line(tiny_run, tmp_path, capsys):
     edited = tmp_path / "edited"
     shutil.copytree(run_dir, edited)
     data = json.load(open(edited / "config.json"))
-    data["config"]["hidden_width"] = 32
+    data["config"]["agent"]["hidden_width"] = 32
     json.dump(data, open(edited / "config.json", "w"))
     assert "does not match" in _one_line_error(capsys, ["--checkpoint", str(edited), "--trials", "1"])
     no_ckpt = tmp_path / "no_ckpt"

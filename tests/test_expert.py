@@ -18,7 +18,7 @@ def _holes(env, n_per_experiment, seed=0):
     """Hole poses from each of the four experiments' samplers (one compiled env serves them all)."""
     poses = []
     for e in (1, 2, 3, 4):
-        sampler = make_env(env.config.task, config=experiment_config(e, env.config).replace(backend="kinematic"))
+        sampler = make_env(experiment_config(e, env.config), backend="kinematic")
         keys = jax.random.split(jax.random.PRNGKey(seed + e), n_per_experiment)
         poses.append(jax.vmap(sampler.sample_hole)(keys))
     return jax.tree.map(lambda *x: jnp.concatenate(x), *poses)
@@ -49,7 +49,7 @@ def rollout_first_episodes(env, policy, hole_pos, hole_quat, steps):
 @pytest.mark.slow
 @pytest.mark.parametrize("task", ["square", "round"])
 def test_expert_assembles_all_four_experiments(task):
-    env = make_env(task)
+    env = make_env(task=task)
     hole_pos, hole_quat = _holes(env, PER_EXPERIMENT)
     out = rollout_first_episodes(env, make_expert(env), hole_pos, hole_quat, STEPS)
     assert out["ended"].min() == 1.0
@@ -62,7 +62,7 @@ def test_expert_assembles_all_four_experiments(task):
 @pytest.mark.parametrize("bias", [dict(position_bias=(0.002, 0.0)), dict(angle_bias=math.radians(2.0))],
                          ids=["2mm", "2deg"])
 def test_misaligned_expert_cannot_insert(bias):
-    env = make_env("square")
+    env = make_env(task="square")
     hole_pos, hole_quat = _holes(env, 1)
     out = rollout_first_episodes(env, make_expert(env, ExpertConfig(**bias)), hole_pos[:2], hole_quat[:2],
                                  STEPS)

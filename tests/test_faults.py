@@ -31,13 +31,14 @@ import pytest
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 sys.path.insert(0, ROOT)
 
+from mjx_assembly import make_env  # noqa: E402
 from mjx_assembly.commands import train  # noqa: E402
 from mjx_assembly.train.checkpoint import CheckpointError, Checkpointer  # noqa: E402
 from mjx_assembly.eval.config import EvalError  # noqa: E402
 from mjx_assembly.eval.policies import load_run  # noqa: E402
 from mjx_assembly.train.rundir import TermSignal  # noqa: E402
 from mjx_assembly.train.config import TrainConfig  # noqa: E402
-from mjx_assembly.train.trainer import build_env, make_train, seed_key  # noqa: E402
+from mjx_assembly.train.trainer import make_train, seed_key  # noqa: E402
 
 # In-process restores of damaged steps leave orbax read coroutines behind; pytest reports them
 # (its own hook replaces the one checkpointing installs for the CLI, whose stderr is checked here).
@@ -141,7 +142,7 @@ def learner(base):
     """(abstract learner state, {step: the intact state}) of the base run, restored in-process."""
     with open(os.path.join(base, "config.json")) as f:
         config = TrainConfig.from_dict(json.load(f)["config"])
-    init, _ = make_train(config, build_env(config))
+    init, _ = make_train(config, make_env(config.env))
     abstract = jax.eval_shape(init, seed_key(config))
     ckpt = Checkpointer(os.path.join(base, "checkpoints"), 1, 10)
     intact = {s: ckpt.restore(abstract, s)[0] for s in (4, 6)}

@@ -12,6 +12,19 @@ import sys
 
 import pytest
 
+from mjx_assembly import console, make_env
+from mjx_assembly._quiet import quiet_mjx_import
+from mjx_assembly.agents.config import AgentConfig
+from mjx_assembly.cli_fields import attribute_docstrings
+from mjx_assembly.commands import train
+from mjx_assembly.console import Ticker
+from mjx_assembly.eval import rollout
+from mjx_assembly.eval.config import EvalConfig
+from mjx_assembly.eval.policies import expert_policy
+from mjx_assembly.train.config import DEFAULT_CPU_OVERRIDES, DEFAULT_CPU_PRESET, preset
+from mjx_assembly.train.first_run import outcome_line
+from mjx_assembly.train.logs import MetricsWriter
+
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 sys.path.insert(0, ROOT)
 
@@ -43,8 +56,6 @@ def test_entry_points_print_no_warp_notice(args):
 
 
 def test_quiet_import_drops_only_the_warp_notices(capsys):
-    from mjx_assembly._quiet import quiet_mjx_import
-
     with quiet_mjx_import():
         print("Failed to import warp: No module named 'warp'")
         print("Failed to import mujoco_warp: No module named 'warp'")
@@ -55,8 +66,6 @@ def test_quiet_import_drops_only_the_warp_notices(capsys):
 # --- compile line and progress ----------------------------------------------------------------
 
 def test_ticker_writes_start_and_done_lines_off_a_terminal():
-    from mjx_assembly.console import Ticker
-
     stream = io.StringIO()
     with Ticker("compiling x", stream=stream) as ticker:
         pass
@@ -68,11 +77,6 @@ def test_ticker_writes_start_and_done_lines_off_a_terminal():
 def test_rollout_progress_counts_every_step_once(monkeypatch):
     """The expert on the kinematic toy: the bar reaches its total although trials end early, and
     the compile line comes first."""
-    from mjx_assembly import console, make_env
-    from mjx_assembly.eval import rollout
-    from mjx_assembly.eval.config import EvalConfig
-    from mjx_assembly.eval.policies import expert_policy
-
     seen = []
 
     class Recorder(console.RolloutProgress):
@@ -81,7 +85,7 @@ def test_rollout_progress_counts_every_step_once(monkeypatch):
             super().update(steps)
 
     monkeypatch.setattr(rollout, "RolloutProgress", Recorder)
-    env = make_env("square", backend="kinematic", max_episode_steps=150)
+    env = make_env(task="square", backend="kinematic", max_episode_steps=150)
     config = EvalConfig(trials=3, batch_trials=2, chunk_steps=40)
     out = io.StringIO()
     monkeypatch.setattr(sys, "stdout", out)
@@ -103,18 +107,16 @@ OLD_FLAGS = ("--algo --task --backend --experiment --num-envs --total-episodes -
 
 
 def test_help_is_generated_from_the_config_docstrings():
-    from mjx_assembly.commands import train
-    from mjx_assembly.cli_fields import attribute_docstrings
-    from mjx_assembly.train.config import TrainConfig
-
-    docs = attribute_docstrings(TrainConfig)
-    assert set(train.CONFIG_FLAGS) >= set(OLD_FLAGS)
-    field, typ, text = train.CONFIG_FLAGS["--tau"]
-    assert field == "tau" and typ is float and text == " ".join(docs["tau"].split())
-    assert train.FLAG_CHOICES["--algo"] == ("dmddpg", "maddpg", "ddpg")
-    assert train.FLAG_CHOICES["--experiment"] == (1, 2, 3, 4)
-    # A reference to another field reads as its flag.
-    assert "--exploration-noise" in train.CONFIG_FLAGS["--exploration-noise-min"][2]
+    docs = attribute_docstrings(AgentConfig)
+    assert set(train.CONFIG_FLAGS) | {"--experiment"} >= set(OLD_FLAGS)
+    tau = train.CONFIG_FLAGS["--tau"]
+    assert tau.field == "tau" and tau.type is float and tau.help == " ".join(docs["tau"].split())
+    assert train.CONFIG_FLAGS["--algo"].choices == ("dmddpg", "maddpg", "ddpg")
+    assert train.CONFIG_FLAGS["--task"].choices == ("square", "round")
+    assert train.EXPERIMENTS == (1, 2, 3, 4)
+    # A reference to another field reads as its flag, across the parts of the config too.
+    assert "--exploration-noise" in train.CONFIG_FLAGS["--exploration-noise-min"].help
+    assert "--expert-fraction" in train.CONFIG_FLAGS["--bc-weight"].help
     text = " ".join(train.build_parser().format_help().split())
     assert "from the preset" not in text and "(default 0" not in text and ".;" not in text
     assert text.count("preset's value") == 1
@@ -123,8 +125,6 @@ def test_help_is_generated_from_the_config_docstrings():
 # --- TensorBoard --------------------------------------------------------------------------------
 
 def test_metrics_writer_notes_a_missing_tensorboardx(tmp_path, monkeypatch):
-    from mjx_assembly.train.logs import MetricsWriter
-
     monkeypatch.setitem(sys.modules, "tensorboardX", None)  # import fails as if not installed
     writer = MetricsWriter(str(tmp_path))
     writer.close()
@@ -142,8 +142,6 @@ def _greedy_rows(rates_counts):
 
 
 def test_outcome_line_pools_the_noise_free_episodes_of_recent_chunks():
-    from mjx_assembly.train.first_run import outcome_line
-
     rows = _greedy_rows([(0.0, 2)] * 5 + [(None, 0), (1.0, 2)] * 5)  # the last 10: 5 x 2 episodes, all
     line = outcome_line(rows, "runs/x", default_run=True)
     assert "noise-free success 100% over the last 10 chunks (10 episodes" in line
@@ -155,9 +153,6 @@ def test_outcome_line_pools_the_noise_free_episodes_of_recent_chunks():
 
 
 def test_default_cpu_run_is_the_guided_preset_with_its_budget(capsys):
-    from mjx_assembly.commands import train
-    from mjx_assembly.train.config import DEFAULT_CPU_OVERRIDES, DEFAULT_CPU_PRESET, preset
-
     _, config, name, _ = train.resolve(["--out", "/tmp/unused", "--seed", "3"])
     assert name == DEFAULT_CPU_PRESET == "cpu_guided"
     assert config == preset("cpu_guided", seed=3, **DEFAULT_CPU_OVERRIDES)

@@ -12,10 +12,16 @@ import optax
 import pytest
 
 from fake_env import FakeEnv
+from mjx_assembly import make_env
 from mjx_assembly.agents.algorithms import layout_for_env, make_model
-from mjx_assembly.env.config import ConfigError
-from mjx_assembly.train.config import TrainConfig, preset
+from mjx_assembly.agents.config import AgentConfig
 from mjx_assembly.agents.types import Batch
+from mjx_assembly.configs import ConfigError
+from mjx_assembly.eval.config import EvalConfig
+from mjx_assembly.eval.rollout import evaluate_policy, obs_policy
+from mjx_assembly.eval.statistics import summarize
+from mjx_assembly.train.config import TrainConfig, preset
+from mjx_assembly.train.trainer import exploration_scales, make_train
 
 ENV = FakeEnv()
 
@@ -33,7 +39,7 @@ def _batch(key, batch_size=8) -> Batch:
 
 @functools.lru_cache(maxsize=None)
 def _setup(algo="dmddpg", **kw):
-    config = TrainConfig(backend="kinematic", hidden_width=16, num_envs=2, batch_size=8, algo=algo, **kw)
+    config = AgentConfig(hidden_width=16, algo=algo, **kw)
     model = make_model(config, layout_for_env(algo, ENV), ENV.obs_size, ENV.action_size)
     return config, model, jax.jit(model.init)(jax.random.PRNGKey(0))
 
@@ -116,21 +122,19 @@ def test_bc_needs_labels_and_validation():
     for bad, field in [(dict(expert_fraction=1.5), "expert_fraction"), (dict(bc_weight=-1.0), "bc_weight"),
                        (dict(bc_anneal_steps=-1), "bc_anneal_steps"), (dict(expert_noise=-0.1), "expert_noise")]:
         with pytest.raises(ConfigError, match=field):
-            TrainConfig(**bad)
+            TrainConfig().replace(**bad)
     paper = preset("paper")
-    assert paper.expert_fraction == 0 and paper.bc_weight == 0 and not paper.uses_expert
+    assert paper.expert_fraction == 0 and paper.agent.bc_weight == 0 and not paper.uses_expert
 
 
 def test_expert_envs_act_with_the_expert_and_every_transition_is_labelled():
     """On the kinematic toy: the first round(f·E) envs send the expert's action (noise 0), the others
     the actor's; every stored transition carries the expert's label for its own state."""
-    from mjx_assembly.train.trainer import build_env, make_train
-
-    cfg = TrainConfig(backend="kinematic", num_envs=4, hidden_width=16, batch_size=8, updates_per_step=1,
+    cfg = TrainConfig().replace(backend="kinematic", num_envs=4, hidden_width=16, batch_size=8, updates_per_step=1,
                       warmup_steps=0, replay_capacity=40, steps_per_chunk=5, expert_fraction=0.5,
-                      bc_weight=1.0, exploration_noise=0.0, env_overrides=(("obs_joint_angles", True),))
+                      bc_weight=1.0, exploration_noise=0.0, obs_joint_angles=True)
     assert cfg.num_expert_envs == 2
-    init, run_chunk = make_train(cfg, build_env(cfg))
+    init, run_chunk = make_train(cfg, make_env(cfg.env))
     state, metrics = jax.jit(run_chunk)(jax.jit(init)(jax.random.PRNGKey(0)))
     data = state.replay.data
     assert data.expert_action.shape == (10, 4, 6)
@@ -144,13 +148,11 @@ def test_exploration_noise_spread_and_greedy_envs():
     """exploration_noise_min spreads a fixed std per noisy learner env, geometrically up to
     exploration_noise; greedy_fraction's envs (the last) store the actor's action exactly and their
     episodes alone make the greedy_* metrics."""
-    from mjx_assembly.train.trainer import build_env, exploration_scales, make_train
-
-    cfg = TrainConfig(backend="kinematic", num_envs=8, hidden_width=16, batch_size=8, updates_per_step=1,
+    cfg = TrainConfig().replace(backend="kinematic", num_envs=8, hidden_width=16, batch_size=8, updates_per_step=1,
                       warmup_steps=0, replay_capacity=400, steps_per_chunk=40, expert_fraction=0.25,
                       bc_weight=1.0, actor_lr=1e-12, exploration_noise=0.1, exploration_noise_min=0.01,
                       greedy_fraction=0.125, max_episode_steps=10,
-                      env_overrides=(("obs_joint_angles", True),))
+                      obs_joint_angles=True)
     scales = exploration_scales(cfg)
     np.testing.assert_allclose(scales, [0, 0, *np.geomspace(0.01, 0.1, 5), 0])
     np.testing.assert_allclose(exploration_scales(cfg.replace(exploration_noise_min=0.0))[2:7], 0.1)
@@ -160,11 +162,11 @@ def test_exploration_noise_spread_and_greedy_envs():
         cfg.replace(greedy_fraction=1.0)
     with pytest.raises(ConfigError, match="leave no room"):
         cfg.replace(expert_fraction=1.0)
-    env = build_env(cfg)
+    env = make_env(cfg.env)
     init, run_chunk = make_train(cfg, env)
     state0 = jax.jit(init)(jax.random.PRNGKey(0))
     state, metrics = jax.jit(run_chunk)(state0)
-    model = make_model(cfg, layout_for_env(cfg.algo, env), env.obs_size, env.action_size)
+    model = make_model(cfg.agent, layout_for_env(cfg.agent.algo, env), env.obs_size, env.action_size)
     data = state.replay.data
     residual = np.asarray(data.action - jax.vmap(jax.vmap(
         lambda o: model.policy(state0.actor.params, o)))(data.obs))
@@ -186,16 +188,10 @@ def test_guided_preset_enters_the_hole_on_kinematic_toy():
     expert at test time) assemble from the paper's start pose without touching a wall (the toy's
     rigid wall test). With joint actions the same budget never entered the hole (0/32,
     hovering at the stand-off; benchmarks/LEVERS_CPU.md), so a regression in a lever shows here."""
-    from mjx_assembly.agents.algorithms import layout_for_env
-    from mjx_assembly.eval.config import EvalConfig
-    from mjx_assembly.eval.rollout import evaluate_policy, obs_policy
-    from mjx_assembly.eval.statistics import summarize
-    from mjx_assembly.train.trainer import build_env, make_train
-
     cfg = preset("cpu_guided")
-    env = build_env(cfg)
+    env = make_env(cfg.env)
     init, run_chunk = make_train(cfg, env)
-    model = make_model(cfg, layout_for_env(cfg.algo, env), env.obs_size, env.action_size)
+    model = make_model(cfg.agent, layout_for_env(cfg.agent.algo, env), env.obs_size, env.action_size)
     state, run_chunk = jax.jit(init)(jax.random.PRNGKey(0)), jax.jit(run_chunk)
     for _ in range(GUIDED_CHUNKS):
         state, _ = run_chunk(state)

@@ -1,8 +1,8 @@
 """JAX kinematics against the MDH product of Table 1, MuJoCo's model and Eq 31/33."""
 
+import jax.numpy as jnp
 import mujoco
 import numpy as np
-import jax.numpy as jnp
 import pytest
 
 from mjx_assembly.env import kinematics, scene

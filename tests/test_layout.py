@@ -14,8 +14,8 @@ import pytest
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 PACKAGE = "mjx_assembly"
 
-# What each part may import besides itself. The top-level modules ("base": names, cli_fields,
-# console, inference, _quiet) import nothing of the package; "entry" is the lazy package
+# What each part may import besides itself. The top-level modules ("base": names, configs,
+# cli_fields, console, inference, _quiet) import nothing of the package; "entry" is the lazy package
 # ``__init__``, the ``mjx_assembly.view`` command and ``commands/`` (train.py, eval.py), which
 # may use any part and which no part imports.
 ALLOWED = {

@@ -4,9 +4,9 @@ shipped ones."""
 import os
 
 import pytest
-from synthetic_runs import synthetic_run
 
 from mjx_assembly.viz import plots
+from synthetic_runs import synthetic_run
 
 nbformat = pytest.importorskip("nbformat")
 nbclient = pytest.importorskip("nbclient")

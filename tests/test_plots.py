@@ -1,6 +1,5 @@
 """Reward-curve plots on synthetic metrics.jsonl files (train.py's keys, one and several seeds)."""
 
-import json
 import os
 
 import numpy as np

@@ -2,11 +2,12 @@
 
 import math
 
+import jax.numpy as jnp
 import mujoco
 import numpy as np
 import pytest
 
-from mjx_assembly.env import scene
+from mjx_assembly.env import kinematics, rewards, scene
 from mjx_assembly.env.config import EnvConfig
 
 
@@ -81,9 +82,6 @@ def test_bottom_stops_the_tip_at_the_hole_depth(task):
 def test_kinematic_wall_test_matches_mujoco_contact(task):
     """The kinematic backend's rigid contact test (rewards.wall_contact) against MuJoCo's own
     distance between the shaft and the hole geoms, on random poses near and in the bore."""
-    import jax.numpy as jnp
-    from mjx_assembly.env import kinematics, rewards
-
     model, data, half_length = _scene(task)
     config = EnvConfig(task=task, backend="kinematic")
     rng = np.random.default_rng(0)

@@ -11,6 +11,13 @@ import jax
 import numpy as np
 import pytest
 
+from mjx_assembly import make_env
+from mjx_assembly.commands import train
+from mjx_assembly.names import CHUNK_KEYS
+from mjx_assembly.train.checkpoint import Checkpointer
+from mjx_assembly.train.config import TrainConfig
+from mjx_assembly.train.trainer import make_train, seed_key
+
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 # Small everything; kinematic backend unless a test says otherwise.
 TINY = ["--backend", "kinematic", "--num-envs", "2", "--steps-per-chunk", "8", "--warmup-steps", "8",
@@ -53,7 +60,6 @@ def _error_lines(stderr: str) -> list[str]:
 def test_bad_flag_exits_2_with_one_line(args, name, capsys):
     """In-process (a subprocess per case costs seconds of imports); the exit code is SystemExit's."""
     sys.path.insert(0, ROOT)
-    from mjx_assembly.commands import train
 
     with pytest.raises(SystemExit) as exit_info:
         train.resolve(args)
@@ -71,7 +77,6 @@ def test_bad_flag_process_exit_code_and_help():
     assert len(lines) == 1 and "--num-envs" in lines[0], proc.stderr
     assert "compiled" not in proc.stdout
     sys.path.insert(0, ROOT)
-    from mjx_assembly.commands import train
 
     text = train.build_parser().format_help()
     for flag in ("--algo", "--task", "--num-envs", "--total-episodes", "--seed", "--num-seeds", "--out",
@@ -80,13 +85,9 @@ def test_bad_flag_process_exit_code_and_help():
 
 
 def _restore(run_dir, step):
-    from mjx_assembly.train.checkpoint import Checkpointer
-    from mjx_assembly.train.config import TrainConfig
-    from mjx_assembly.train.trainer import build_env, make_train, seed_key
-
     with open(os.path.join(run_dir, "config.json")) as f:
         config = TrainConfig.from_dict(json.load(f)["config"])
-    init, _ = make_train(config, build_env(config))
+    init, _ = make_train(config, make_env(config.env))
     ckpt = Checkpointer(os.path.join(run_dir, "checkpoints"), 1, 10)
     state, _, meta = ckpt.restore(jax.eval_shape(init, seed_key(config)), step)
     ckpt.close()
@@ -153,8 +154,6 @@ def test_max_seconds_stops_after_a_chunk_with_a_checkpoint(tmp_path, jax_cache):
 def test_smoke_real_env_writes_checkpoints_and_metrics(tmp_path):
     """The real contact-physics env (backend mjx), 2 envs, 3 chunks. Slow: compiling the MJX step
     inside the chunk takes about two minutes on a 2-core CPU."""
-    from mjx_assembly.train.logs import REQUIRED_KEYS
-
     out = str(tmp_path / "mjx")
     args = [a for a in TINY if a not in ("--backend", "kinematic")]
     args[args.index("--steps-per-chunk") + 1] = "4"
@@ -166,7 +165,7 @@ def test_smoke_real_env_writes_checkpoints_and_metrics(tmp_path):
     with open(os.path.join(out, "metrics.jsonl")) as f:
         rows = [json.loads(l) for l in f]
     assert [r["chunk"] for r in rows] == [1, 2, 3]
-    for key in REQUIRED_KEYS:
+    for key in CHUNK_KEYS:
         assert key in rows[-1], key
     assert any(k.startswith("reward/") for k in rows[-1])
     assert rows[-1]["env_steps"] == 3 * 4 * 2
@@ -174,10 +173,24 @@ def test_smoke_real_env_writes_checkpoints_and_metrics(tmp_path):
 
 
 def test_env_flag_adds_to_the_preset_env_settings():
-    from mjx_assembly.commands import train
-
     _, config, _, _ = train.resolve(["--preset", "cpu_guided", "--env", "obs_relative_pose=True",
                                      "--env", "obs_joint_angles=False", "--out", "/tmp/unused"])
-    env = dict(config.env_overrides)
-    assert env["obs_relative_pose"] is True and env["obs_joint_angles"] is False
-    assert env["shaping_potential"] == 1.0   # kept from the preset
+    assert config.env.obs_relative_pose is True and config.env.obs_joint_angles is False
+    assert config.env.shaping_potential == 1.0   # kept from the preset
+
+
+def test_a_setting_given_twice_is_refused(capsys):
+    """--task and --env task= name one field: one value per setting, or a clear refusal."""
+    for args in (["--env", "task=round", "--task", "square"],
+                 ["--env", "start_noise=0.1", "--env", "start_noise=0.2"]):
+        with pytest.raises(SystemExit) as exit_info:
+            train.resolve(args + ["--out", "/tmp/unused"])
+        assert exit_info.value.code == 2
+        lines = _error_lines(capsys.readouterr().err)
+        assert len(lines) == 1 and "both set" in lines[0] and "give it once" in lines[0], lines
+    _, config, _, _ = train.resolve(["--env", "task=round", "--preset", "cpu", "--out", "/tmp/unused"])
+    assert config.env.task == "round"
+    # --experiment is a bundle of hole-pose settings that --env refines, as the presets' are.
+    _, config, _, _ = train.resolve(["--preset", "cpu", "--experiment", "4", "--env", "hole_tilt=0.3",
+                                     "--out", "/tmp/unused"])
+    assert config.env.hole_pos_range == (0.1, 0.1) and config.env.hole_tilt == 0.3

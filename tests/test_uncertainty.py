@@ -66,7 +66,7 @@ def test_defaults_add_nothing_to_the_state():
     config = EnvConfig()
     assert not (config.pose_uncertain or config.keeps_ft_reading or config.randomizes_physics
                 or config.admittance or config.hole_chamfer)
-    env = make_env("square", backend="kinematic")
+    env = make_env(task="square", backend="kinematic")
     state = jax.jit(env.reset)(jax.random.PRNGKey(0))
     assert set(state.info) == DEFAULT_INFO and env.obs_size == 15
     # The scene keeps the paper's geometry: five box slabs for the square hole.
@@ -91,8 +91,8 @@ def _expert_rollout(env, steps, pose_error=None, n=3):
 def test_an_error_of_size_zero_changes_no_trajectory():
     """The machinery on, every size 0: the expert's trajectories are today's."""
     base = dict(backend="kinematic", hole_pos_range=(0.1, 0.1), hole_tilt=math.radians(45), max_episode_steps=120)
-    plain = make_env("square", **base)
-    uncertain = make_env("square", hole_lateral_error=0.002, hole_tilt_error=0.02, **base)
+    plain = make_env(task="square", **base)
+    uncertain = make_env(task="square", hole_lateral_error=0.002, hole_tilt_error=0.02, **base)
     obs_a, done_a, _ = _expert_rollout(plain, 100)
     obs_b, done_b, state = _expert_rollout(uncertain, 100, pose_error=jnp.zeros(4))
     np.testing.assert_allclose(obs_a, obs_b, atol=2e-6)
@@ -105,7 +105,7 @@ def _angle_between_axes(rot_a, rot_b):
 
 
 def test_the_physical_hole_moves_and_the_observation_keeps_the_nominal_pose():
-    env = make_env("square", backend="kinematic", hole_lateral_error=0.001, hole_tilt_error=math.radians(1.0),
+    env = make_env(task="square", backend="kinematic", hole_lateral_error=0.001, hole_tilt_error=math.radians(1.0),
                    hole_pos_range=(0.1, 0.1), max_episode_steps=150)
     state = jax.jit(jax.vmap(env.reset))(jax.random.split(jax.random.PRNGKey(0), 16))
     info = jax.device_get(state.info)
@@ -120,7 +120,7 @@ def test_the_physical_hole_moves_and_the_observation_keeps_the_nominal_pose():
     np.testing.assert_allclose(np.asarray(state.data.mocap_pos)[:, 0], physical, atol=1e-7)
     # The expert steers for the observed hole, and the success and wall tests judge the physical
     # one: 1 mm off, every rigid-wall trial collides; the same hole known exactly, all assemble.
-    exact = make_env("square", backend="kinematic", hole_pos_range=(0.1, 0.1), max_episode_steps=150)
+    exact = make_env(task="square", backend="kinematic", hole_pos_range=(0.1, 0.1), max_episode_steps=150)
     for e, want in ((env, "collision"), (exact, "success")):
         outcome = _first_outcomes(e, 150)
         assert outcome == [want] * 4, (e.config.hole_lateral_error, outcome)
@@ -141,7 +141,7 @@ def _first_outcomes(env, steps, n=4):
 
 
 def test_uniform_errors_stay_within_their_sizes_and_yaw_turns_about_the_axis():
-    env = make_env("square", backend="kinematic", hole_lateral_error=0.002, hole_axial_error=0.001,
+    env = make_env(task="square", backend="kinematic", hole_lateral_error=0.002, hole_axial_error=0.001,
                    hole_yaw_error=math.radians(3.0), pose_error_distribution="uniform")
     info = jax.device_get(jax.jit(jax.vmap(env.reset))(jax.random.split(jax.random.PRNGKey(1), 64)).info)
     error = info["hole_error"]
@@ -154,7 +154,7 @@ def test_uniform_errors_stay_within_their_sizes_and_yaw_turns_about_the_axis():
 
 
 def test_the_wrench_in_the_observation_with_noise_and_history():
-    env = make_env("square", backend="kinematic", obs_wrench=True, obs_wrench_rate=True, obs_wrench_history=2,
+    env = make_env(task="square", backend="kinematic", obs_wrench=True, obs_wrench_rate=True, obs_wrench_history=2,
                    ft_noise_force=1.0, ft_noise_torque=0.01)
     assert env.obs_size == 15 + 6 + 6 + 12
     for name in ("wrench", "wrench_rate", "wrench_history"):
@@ -182,7 +182,7 @@ def test_the_wrench_in_the_observation_with_noise_and_history():
 
 
 def test_friction_and_servo_gains_per_episode():
-    env = make_env("square", friction_range=0.5, servo_gain_range=0.2)
+    env = make_env(task="square", friction_range=0.5, servo_gain_range=0.2)
     info = jax.device_get(jax.jit(jax.vmap(env.reset))(jax.random.split(jax.random.PRNGKey(0), 32)).info)
     assert 0.5 <= info["friction_scale"].min() < 0.8 and 1.2 < info["friction_scale"].max() <= 1.5
     assert info["servo_gain_scale"].shape == (32, 6)
@@ -198,7 +198,7 @@ def test_friction_and_servo_gains_per_episode():
 
 
 def test_mjx_places_the_physical_hole_and_observes_the_nominal_one():
-    env = make_env("square", hole_lateral_error=0.0015, hole_tilt_error=math.radians(0.5))
+    env = make_env(task="square", hole_lateral_error=0.0015, hole_tilt_error=math.radians(0.5))
     state = jax.jit(env.reset)(jax.random.PRNGKey(3))
     info = jax.device_get(state.info)
     mocap = env._mocap_id
@@ -241,7 +241,7 @@ def test_admittance_parts():
     for _ in range(20000):  # 100 s: settles at W / K
         x = update(x, jnp.array([1.0, 0, 0, 0, 0, 0.1]))
     np.testing.assert_allclose(x, [0.01, 0, 0, 0, 0, 0.1], rtol=1e-3, atol=1e-9)
-    env = make_env("square", admittance=True)
+    env = make_env(task="square", admittance=True)
     assert env.reset(jax.random.PRNGKey(0)).info["compliance"].shape == (6,)
 
 
@@ -301,7 +301,7 @@ def test_eval_cli_pose_error_and_robustness(tmp_path):
 def test_search_assembles_where_the_expert_collides_on_mjx():
     """MJX, hole 1 mm off sideways, one trial each from 20 mm above it: the expert lands on the
     top face at 50 mm/s and collides; the search pecks, finds the hole and assembles."""
-    env = make_env("square", start_qpos=ALIGNED_20MM, hole_lateral_error=0.001, max_episode_steps=120)
+    env = make_env(task="square", start_qpos=ALIGNED_20MM, hole_lateral_error=0.001, max_episode_steps=120)
     for make, want in ((make_expert, "collision"), (make_search, "success")):
         policy = make(env)
         step = jax.jit(lambda s: env.step(s, policy(s)))

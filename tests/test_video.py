@@ -1,10 +1,12 @@
 """Offscreen rendering on CPU: frames are not blank, the panel is drawn, GIFs are written."""
 
-import os
 
 import numpy as np
+from PIL import Image
 import pytest
 
+from mjx_assembly import make_env
+from mjx_assembly.eval.policies import expert_policy
 from mjx_assembly.viz import video
 
 
@@ -19,9 +21,7 @@ def gl_backend():
 
 @pytest.fixture(scope="module")
 def env():
-    from mjx_assembly import make_env
-
-    return make_env("square", backend="kinematic")
+    return make_env(task="square", backend="kinematic")
 
 
 def _frames(env, poses, camera="closeup"):
@@ -55,7 +55,6 @@ def test_panel_and_gif(gl_backend, env, tmp_path):
     panel = frame[:, 160:]
     assert not video.frame_is_blank(panel, min_std=2.0)  # text and bars were drawn
     path = video.write_video(str(tmp_path / "x.gif"), [frame, np.zeros_like(frame), frame], fps=5)
-    from PIL import Image
 
     with Image.open(path) as gif:
         assert gif.n_frames >= 2 and gif.size == (360, 120)
@@ -63,11 +62,8 @@ def test_panel_and_gif(gl_backend, env, tmp_path):
 
 def test_render_rollouts_of_the_expert(gl_backend, env, tmp_path):
     """The full path: a 3-step deterministic rollout of the expert, rendered with the panel."""
-    from mjx_assembly.eval.policies import expert_policy
-
     path = video.render_rollouts(env, expert_policy(env), str(tmp_path / "r.gif"), trials=1,
                                  max_steps=3, chunk_steps=3, width=160, height=120, title="expert")
-    from PIL import Image
 
     with Image.open(path) as gif:
         # 3 steps + the last one held for the outcome banner.

@@ -6,7 +6,14 @@ import os
 import subprocess
 import sys
 
+import mujoco.viewer
+import numpy as np
+from PIL import Image
 import pytest
+
+from mjx_assembly import make_env
+from mjx_assembly.env import scene
+from mjx_assembly.viz import view
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
@@ -22,7 +29,6 @@ def test_view_writes_a_gif_without_a_display(tmp_path):
         pytest.skip(f"no offscreen OpenGL here: {proc.stderr.strip()}")
     assert proc.returncode == 0, proc.stderr[-3000:]
     assert "no display found" in proc.stdout and "wrote dmddpg_square_rollout.gif" in proc.stdout
-    from PIL import Image
 
     with Image.open(tmp_path / "dmddpg_square_rollout.gif") as gif:
         assert gif.n_frames > 50  # the whole insertion (about 100 steps), then the held last frame
@@ -31,14 +37,7 @@ def test_view_writes_a_gif_without_a_display(tmp_path):
 def test_view_replays_the_rollout_in_the_viewer(monkeypatch):
     """The interactive path with mujoco.viewer replaced by a stand-in that closes after a while:
     every live step of the trace reaches the viewer, with the trace's joint angles."""
-    import mujoco.viewer
-    import numpy as np
-
-    from mjx_assembly import make_env
-    from mjx_assembly.env import scene
-    from mjx_assembly.viz import view
-
-    env = make_env("square", backend="kinematic")
+    env = make_env(task="square", backend="kinematic")
     steps = 5
     qpos = np.random.default_rng(0).uniform(-0.3, 0.3, (1, steps + 2, 6)).astype(np.float32)
     traces = {"live": np.array([[True] * steps + [False, False]]), "qpos": qpos,

@@ -38,15 +38,18 @@ observation, so the trained policy runs without the expert at evaluation time.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any, Callable, NamedTuple
+from typing import Callable, NamedTuple
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 import optax
 
+from mjx_assembly.agents.config import AgentConfig
 from mjx_assembly.agents.networks import Actor, Critic, actor_logits
 from mjx_assembly.agents.types import AgentLayout, Batch, NetState, Params
+from mjx_assembly.names import (ACTION_PENALTY_KEY, ACTOR_KEY, BC_KEYS, CRITIC_GLOBAL_KEY,
+                                CRITIC_LOCAL_KEY, Q_MEAN_KEY, SATURATION_PENALTY_KEY)
 
 
 @dataclass(frozen=True)
@@ -146,11 +149,8 @@ def _optimizer(lr: float, max_grad_norm: float) -> optax.GradientTransformation:
     return optax.adam(lr)
 
 
-def make_model(config: Any, layout: AgentLayout, obs_size: int, action_size: int) -> Model:
-    """Build the networks and the update for ``config.algo`` on ``layout``.
-
-    ``config`` is any object with the update's settings as attributes (``algo``, the network
-    widths and learning rates, the TD3 and behaviour-cloning options)."""
+def make_model(config: AgentConfig, layout: AgentLayout, obs_size: int, action_size: int) -> Model:
+    """Build the networks and the update for ``config.algo`` on ``layout``."""
     spec = ALGORITHMS[config.algo]
     use_local = spec.use_local_critic
     n_agents, obs_dim, act_dim = layout.num_agents, layout.agent_obs_size, layout.agent_action_size
@@ -246,18 +246,18 @@ def make_model(config: Any, layout: AgentLayout, obs_size: int, action_size: int
             excess = jnp.maximum(jnp.abs(logits) - 1.5, 0.0)
             saturation = jnp.mean(jnp.sum(excess ** 2, axis=(-2, -1)))
             loss = loss + config.saturation_penalty * saturation
-            metrics["loss/saturation_penalty"] = saturation
+            metrics[SATURATION_PENALTY_KEY] = saturation
         if config.action_penalty > 0:
             penalty = jnp.mean(jnp.sum(policy(actor_params, batch.obs) ** 2, axis=-1))
             loss = loss + config.action_penalty * penalty
-            metrics["loss/action_penalty"] = penalty
+            metrics[ACTION_PENALTY_KEY] = penalty
         if config.bc_weight > 0:
             if batch.expert_action is None:
                 raise ValueError("bc_weight > 0 needs expert labels in the batch (Batch.expert_action)")
             bc, kept = bc_terms(actor_params, g_params, batch.obs, batch.expert_action)
             w = bc_weight_at(step)
             loss = loss + w * bc
-            metrics = {"loss/bc": bc, "bc/weight": w, "bc/q_filter_kept": kept}
+            metrics.update(zip(BC_KEYS, (bc, w, kept)))
         return loss, metrics
 
     def target_action(actor_target, obs, key):
@@ -284,7 +284,7 @@ def make_model(config: Any, layout: AgentLayout, obs_size: int, action_size: int
         (g_loss, q_pred), g_grad = jax.value_and_grad(global_loss, has_aux=True)(gcrit.params)
         g_upd, g_opt = critic_opt.update(g_grad, gcrit.opt_state, gcrit.params)
         gcrit = gcrit._replace(params=optax.apply_updates(gcrit.params, g_upd), opt_state=g_opt)
-        metrics = {"loss/critic_global": g_loss / n_critics, "q/mean": jnp.mean(q_pred[0])}
+        metrics = {CRITIC_GLOBAL_KEY: g_loss / n_critics, Q_MEAN_KEY: jnp.mean(q_pred[0])}
 
         # Local critics on the local rewards (Eq 14-15, Table 2 lines 20-22).
         if use_local:
@@ -300,9 +300,9 @@ def make_model(config: Any, layout: AgentLayout, obs_size: int, action_size: int
             l_loss, l_grad = jax.value_and_grad(local_loss)(lcrit.params)
             l_upd, l_opt = critic_opt.update(l_grad, lcrit.opt_state, lcrit.params)
             lcrit = lcrit._replace(params=optax.apply_updates(lcrit.params, l_upd), opt_state=l_opt)
-            metrics["loss/critic_local"] = l_loss / (n_critics * n_agents)
+            metrics[CRITIC_LOCAL_KEY] = l_loss / (n_critics * n_agents)
         else:
-            metrics["loss/critic_local"] = jnp.zeros(())
+            metrics[CRITIC_LOCAL_KEY] = jnp.zeros(())
 
         def actor_step(actor, gcrit, lcrit):
             def loss(p):
@@ -325,7 +325,7 @@ def make_model(config: Any, layout: AgentLayout, obs_size: int, action_size: int
                 step % config.policy_delay == 0, actor_step, skip, actor, gcrit, lcrit)
         else:
             actor, gcrit, lcrit, (a_loss, bc_metrics) = actor_step(actor, gcrit, lcrit)
-        metrics["loss/actor"] = a_loss
+        metrics[ACTOR_KEY] = a_loss
         metrics.update(bc_metrics)
         return Nets(actor, gcrit, lcrit), metrics
 

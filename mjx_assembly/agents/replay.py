@@ -3,7 +3,7 @@
 Why our own and not flashbax: (1) the layout we want is ``[T, E, ...]`` — one slot per vector
 step holding every env — so that adding a step is one ``dynamic_update_slice`` with no scatter,
 n-step returns are a gather of consecutive slots of the same env, and the env axis E is the axis
-that gets sharded over devices (issue 5) exactly like the env state; (2) the state is a NamedTuple
+that gets sharded over devices exactly like the env state; (2) the state is a NamedTuple
 of plain arrays, which orbax saves and restores as is and ``vmap`` over seeds batches for free;
 (3) it is ~80 lines we test directly, and not one more dependency for the GPU images. Flashbax's
 flat/item buffers would do the same job but hide the layout and add a package.

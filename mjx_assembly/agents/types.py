@@ -7,7 +7,7 @@ Axis names used in shape comments:
   O  padded per-agent observation size               D  per-agent action size (3, or 6 for DDPG)
 
 Everything here is a pytree of arrays only, so the whole learner can be ``vmap``-ed over seeds,
-sharded over a device mesh (env axis E of replay and env state; issue 5), and saved by orbax as is.
+sharded over a device mesh (env axis E of replay and env state), and saved by orbax as is.
 """
 
 from __future__ import annotations

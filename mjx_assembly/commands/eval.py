@@ -36,7 +36,8 @@ import numpy as np
 
 from mjx_assembly.cli_fields import OneLineParser, parse_assignments
 from mjx_assembly.env.assembly import make_env
-from mjx_assembly.env.config import ConfigError, EnvConfig
+from mjx_assembly.configs import ConfigError
+from mjx_assembly.env.config import EnvConfig
 from mjx_assembly.eval.config import EvalConfig, EvalError, eval_env_config
 from mjx_assembly.eval import robustness
 from mjx_assembly.eval.policies import expert_policy, load_run, search_policy
@@ -203,7 +204,7 @@ def main(argv: list[str] | None = None) -> int:
                         run_cfg = robustness.grid_env_config(env_cfg, cells)
                     else:
                         env_cfg = run_cfg = _with_pose_error(env_cfg, args)
-                    env = make_env(run_cfg.task, config=run_cfg)
+                    env = make_env(run_cfg)
                 except (ConfigError, TypeError) as err:
                     sys.stderr.write(f"eval.py: error: {job['label']}: {err}\n")
                     return 2
@@ -297,7 +298,7 @@ def _plan(args) -> list[dict]:
         label = run.label
         if labels.count(label) > 1:
             label = f"{label} ({os.path.basename(os.path.normpath(run.run_dir))})"
-        base = run.train_config.env_config()
+        base = run.train_config.env
         if args.backend:
             base = base.replace(backend=args.backend)
         if args.max_steps:

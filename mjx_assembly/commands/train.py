@@ -12,32 +12,43 @@ if tensorboardX is installed, RUN_DIR/tensorboard/.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import os
 import sys
 import time
+from typing import Any
 
 import jax
 
-from mjx_assembly.cli_fields import OneLineParser, field_flags, parse_assignments
+from mjx_assembly.agents.config import AgentConfig
+from mjx_assembly.cli_fields import FieldFlag, OneLineParser, field_flags, parse_assignments
 from mjx_assembly.console import Ticker
-from mjx_assembly.env.config import ConfigError
+from mjx_assembly.env.assembly import make_env
+from mjx_assembly.configs import ConfigError
+from mjx_assembly.env.config import EnvConfig, experiment_settings
 from mjx_assembly.train.checkpoint import CheckpointError, Checkpointer
-from mjx_assembly.train.config import (DEFAULT_CPU_OVERRIDES, DEFAULT_CPU_PRESET, PRESETS_DOC,
+from mjx_assembly.train.config import (DEFAULT_CPU_OVERRIDES, DEFAULT_CPU_PRESET, PRESETS,
                                        TrainConfig, preset)
 from mjx_assembly.train.distributed import (DistributedError, check_devices, describe, make_mesh,
                                             make_sharded_train, maybe_initialize_distributed)
 from mjx_assembly.train.first_run import outcome_line, startup_line
 from mjx_assembly.train.logs import MetricsWriter, Progress, read_metrics, summary
 from mjx_assembly.train.rundir import RunDirError, TermSignal, claim, read_stored_config, write_json
-from mjx_assembly.train.trainer import build_env, chunk_row, nonfinite_report, seed_key
+from mjx_assembly.train.trainer import chunk_row, nonfinite_report, seed_key
 
-# Flag name → (TrainConfig field, type, help), generated from TrainConfig's fields and the docstring
-# under each (--env sets env_overrides). Defaults come from the preset, so every flag defaults to
-# "not given" and only given flags override the preset.
-_FIELD_FLAGS = field_flags(TrainConfig, exclude=("env_overrides",))
-CONFIG_FLAGS: dict[str, tuple[str, type, str]] = {f.flag: (f.field, f.type, f.help) for f in _FIELD_FLAGS}
-FLAG_CHOICES: dict[str, tuple] = {f.flag: f.choices for f in _FIELD_FLAGS if f.choices}
-# Flags that may change when resuming (they do not change what one chunk computes).
+# The env fields that keep flags of their own (every other one is --env FIELD=VALUE).
+ENV_FLAG_FIELDS = ("task", "backend", "max_episode_steps", "gamma")
+_FLAGGED = ({f.name for f in dataclasses.fields(TrainConfig)}
+            | {f.name for f in dataclasses.fields(AgentConfig)} | set(ENV_FLAG_FIELDS))
+# Flag name → FieldFlag, generated from the config fields and the docstring under each. Defaults
+# come from the preset, so every flag defaults to "not given" and only given flags change it.
+CONFIG_FLAGS: dict[str, FieldFlag] = {f.flag: f for f in (
+    field_flags(AgentConfig, only=("algo",), flagged=_FLAGGED)
+    + field_flags(EnvConfig, only=ENV_FLAG_FIELDS, flagged=_FLAGGED)
+    + field_flags(TrainConfig, exclude=("env", "agent"), flagged=_FLAGGED)
+    + field_flags(AgentConfig, exclude=("algo",), flagged=_FLAGGED))}
+EXPERIMENTS = (1, 2, 3, 4)
+# Settings that may change when resuming (they do not change what one chunk computes).
 RESUMABLE = {"total_episodes", "checkpoint_every", "keep_checkpoints"}
 
 
@@ -52,15 +63,20 @@ def _bool(text: str) -> bool:
 def build_parser() -> OneLineParser:
     p = OneLineParser(prog="train.py", description=__doc__,
                       formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--preset", choices=tuple(PRESETS_DOC), default=None,
-                   help=" ".join(f"{k}: {v}" for k, v in PRESETS_DOC.items())
+    p.add_argument("--preset", choices=tuple(PRESETS), default=None,
+                   help=" ".join(f"{k}: {v.doc}" for k, v in PRESETS.items())
                    + f" Default: paper with a GPU, {DEFAULT_CPU_PRESET} without one.")
     group = p.add_argument_group("training settings (each defaults to the preset's value)")
-    for flag, (field, typ, text) in CONFIG_FLAGS.items():
-        group.add_argument(flag, dest=field, type=_bool if typ is bool else typ, default=None,
-                           choices=FLAG_CHOICES.get(flag), help=text)
+    for flag, f in CONFIG_FLAGS.items():
+        group.add_argument(flag, dest=f.field, type=_bool if f.type is bool else f.type, default=None,
+                           choices=f.choices, help=f.help)
+        if f.field == "backend":  # beside the task's other flags
+            group.add_argument("--experiment", type=int, choices=EXPERIMENTS, default=None,
+                               help="hole-pose randomization of Sec 5.3: 1 fixed, 2 position varied, "
+                                    "3 tilted 45°, 4 both; sets the env's hole_pos_range and hole_tilt "
+                                    "over the preset's, and --env may set them again")
     p.add_argument("--env", action="append", default=[], metavar="FIELD=VALUE",
-                   help="override any EnvConfig field, e.g. --env shaping_potential=1.0 "
+                   help="set any EnvConfig field, e.g. --env shaping_potential=1.0 "
                         "--env start_noise=0.05 (repeatable; values parsed as JSON, else text)")
     p.add_argument("--out", default=None,
                    help="run directory (default: runs/<algo>_<task>_seed<seed>_<date-time>)")
@@ -84,14 +100,41 @@ def build_parser() -> OneLineParser:
     return p
 
 
-def _name_flag(message: str, given: dict) -> str:
-    """Point a config error at the flag that sets the field it names."""
-    flags = [flag for flag, (field, _, _) in CONFIG_FLAGS.items() if message.startswith(field + " ")]
-    env_fields = [k for k, _ in given.get("env_overrides", ())]
-    if not flags and (message.startswith("env override")
-                      or any(message.startswith(k + " ") for k in env_fields)):
-        flags = ["--env"]
-    return f"{flags[0]}: {message}" if flags else message
+def given_settings(parser: OneLineParser, args: argparse.Namespace
+                   ) -> tuple[dict[str, Any], dict[str, str]]:
+    """The settings the command line gives, by name, and the flag that gave each. A setting named
+    twice (``--task square --env task=round``, or one ``--env`` field twice) is refused: a command
+    line gives each setting one value. ``--experiment`` is a bundle of hole-pose settings, like a
+    preset's, that ``--env`` may refine (``--experiment 4 --env hole_tilt=0.35``)."""
+    settings: dict[str, Any] = {}
+    sources: dict[str, str] = {}
+    if args.experiment is not None:
+        for name, value in experiment_settings(args.experiment).items():
+            settings[name], sources[name] = value, "--experiment"
+    bundled = set(settings)
+
+    def put(name: str, value: Any, source: str) -> None:
+        if name in sources and name not in bundled:
+            parser.error(f"{source} and {sources[name]} both set {name} ({value!r} and "
+                         f"{settings[name]!r}): give it once")
+        bundled.discard(name)
+        settings[name], sources[name] = value, source
+
+    for flag, f in CONFIG_FLAGS.items():
+        if getattr(args, f.field) is not None:
+            put(f.field, getattr(args, f.field), flag)
+    env_fields = {f.name for f in dataclasses.fields(EnvConfig)}
+    for name, value in parse_assignments(parser, args.env, "--env"):
+        if name not in env_fields:
+            parser.error(f"--env: {name!r} is not an EnvConfig field")
+        put(name, value, "--env")
+    return settings, sources
+
+
+def _name_flag(message: str, sources: dict[str, str]) -> str:
+    """Point a config error at the flag that set the setting it names."""
+    flag = next((source for name, source in sources.items() if message.startswith(name + " ")), None)
+    return f"{flag}: {message}" if flag else message
 
 
 def _has_gpu() -> bool:
@@ -102,10 +145,7 @@ def resolve(argv: list[str] | None = None):
     """Parse and validate everything (no compilation): (args, config, preset name, run dir)."""
     parser = build_parser()
     args = parser.parse_args(argv)
-    given = {field: getattr(args, field) for _, (field, _, _) in CONFIG_FLAGS.items()
-             if getattr(args, field) is not None}
-    if args.env:
-        given["env_overrides"] = parse_assignments(parser, args.env, "--env")
+    given, sources = given_settings(parser, args)
     if args.max_chunks is not None and args.max_chunks < 1:
         parser.error(f"--max-chunks must be >= 1, got {args.max_chunks}")
     if args.max_seconds is not None and not args.max_seconds > 0:
@@ -120,9 +160,9 @@ def resolve(argv: list[str] | None = None):
             stored = read_stored_config(args.out)
         except RunDirError as e:
             parser.error(str(e))
-        fixed = sorted(set(given) - RESUMABLE)
+        fixed = sorted({sources[name] for name in set(given) - RESUMABLE})
         if fixed:
-            parser.error(f"--resume continues the stored config; these flags cannot change: "
+            parser.error("--resume continues the stored config; these flags cannot change: "
                          + ", ".join(fixed))
         try:
             config = TrainConfig.from_dict(stored["config"])
@@ -132,13 +172,13 @@ def resolve(argv: list[str] | None = None):
         try:
             config = config.replace(**given)
         except (ConfigError, TypeError) as e:
-            parser.error(_name_flag(str(e), given))
+            parser.error(_name_flag(str(e), sources))
         return args, config, stored.get("preset", "?"), args.out
 
     try:  # validate against the paper preset first, so errors come before any device probing
         preset("paper", **given)
     except (ConfigError, TypeError) as e:  # TypeError: a value of the wrong type reached a check
-        parser.error(_name_flag(str(e), given))
+        parser.error(_name_flag(str(e), sources))
     name = args.preset
     if name is None:
         name = "paper" if _has_gpu() else DEFAULT_CPU_PRESET
@@ -147,11 +187,11 @@ def resolve(argv: list[str] | None = None):
     try:
         config = preset(name, **given)
     except (ConfigError, TypeError) as e:
-        parser.error(_name_flag(str(e), given))
+        parser.error(_name_flag(str(e), sources))
     if args.preset is None and name == DEFAULT_CPU_PRESET:
         print(startup_line(argv if argv is not None else sys.argv[1:]), flush=True)
     out = args.out or os.path.join(
-        "runs", f"{config.algo}_{config.task}_seed{config.seed}_{time.strftime('%Y%m%d-%H%M%S')}")
+        "runs", f"{config.agent.algo}_{config.env.task}_seed{config.seed}_{time.strftime('%Y%m%d-%H%M%S')}")
     return args, config, name, out
 
 
@@ -197,7 +237,7 @@ def main(argv: list[str] | None = None) -> int:
     run_lock = _claim_run_dir(args, out)  # noqa: F841 - held (locked) until the process ends
 
     os.makedirs(out, exist_ok=True)
-    env = build_env(config)
+    env = make_env(config.env)
     dist = make_sharded_train(config, env, make_mesh(num_devices))  # jitted, with shardings
     init, run_chunk = dist.init, dist.run_chunk
     key = seed_key(config)
@@ -217,7 +257,7 @@ def main(argv: list[str] | None = None) -> int:
     with Ticker("train.py: compiling the training chunk (XLA; 10-60 s on a CPU)"):
         compiled = run_chunk.lower(state).compile()
     compile_s = time.time() - t_compile
-    print(f"train.py: {config.algo} on {config.task} ({config.backend}), preset {preset_name}, "
+    print(f"train.py: {config.agent.algo} on {config.env.task} ({config.env.backend}), preset {preset_name}, "
           f"{config.num_envs} envs x {config.num_seeds} seed(s); compiled in {compile_s:.1f} s; "
           f"run dir {out}", flush=True)
     print(f"train.py: {describe(dist)}", flush=True)
@@ -240,14 +280,10 @@ def main(argv: list[str] | None = None) -> int:
     term = TermSignal("train.py").install()
     diverged = None
     try:
-        first_chunk = chunk
-
-        def out_of_time() -> bool:
-            # Never before this run's first chunk: a budget shorter than one chunk still trains one.
-            return (chunk > first_chunk and args.max_seconds is not None
-                    and time.time() - start >= args.max_seconds)
-
-        while (done_episodes < config.total_episodes and not out_of_time() and not term.requested
+        # The time budget is checked after a chunk, not before: the chunk that passes it is the
+        # last, and a budget shorter than one chunk still runs (and saves) one.
+        out_of_time = False
+        while (done_episodes < config.total_episodes and not out_of_time and not term.requested
                and (args.max_chunks is None or chunk < args.max_chunks)):
             t0 = time.time()
             last_finite = state, row, chunk  # the chunk's input: no extra device memory held
@@ -265,6 +301,7 @@ def main(argv: list[str] | None = None) -> int:
                 state, row, chunk = last_finite
                 break
             ckpt.save(chunk, state, config_json, {"chunk": chunk, "wall_time": row["wall_time"]})
+            out_of_time = args.max_seconds is not None and time.time() - start >= args.max_seconds
     finally:
         progress.close()
         if row is not None:
@@ -290,7 +327,8 @@ def main(argv: list[str] | None = None) -> int:
     default_run = args.preset is None and not args.resume and preset_name == DEFAULT_CPU_PRESET
     if default_run:
         print("train.py: full paper run on a GPU: python train.py --preset paper "
-              f"--algo {config.algo} --task {config.task} --out runs/{config.algo}_{config.task}",
+              f"--algo {config.agent.algo} --task {config.env.task} "
+              f"--out runs/{config.agent.algo}_{config.env.task}",
               flush=True)
     print(outcome_line(rows, out, default_run), flush=True)
     return 0

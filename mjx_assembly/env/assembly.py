@@ -613,13 +613,14 @@ def _cached_env(config: EnvConfig) -> AssemblyEnv:
     return AssemblyEnv(config)
 
 
-def make_env(task: str | None = None, config: EnvConfig | None = None, **overrides) -> AssemblyEnv:
-    """Build the env ``config`` names (default ``EnvConfig()``), with ``task`` and ``overrides``
-    (:class:`EnvConfig` fields, validated) replacing its fields when given."""
+def make_env(config: EnvConfig | None = None, /, **fields: Any) -> AssemblyEnv:
+    """The env ``config`` names (default ``EnvConfig()``), with ``fields`` (:class:`EnvConfig`
+    fields by name, validated) replacing its own: ``make_env(config)``, ``make_env(task="round",
+    backend="kinematic")``. Envs of equal configs are one object (built once)."""
+    if config is not None and not isinstance(config, EnvConfig):
+        raise TypeError(f"make_env takes an EnvConfig (or fields by name), got {config!r}")
     base = config or EnvConfig()
-    unknown = set(overrides) - {f.name for f in base.__dataclass_fields__.values()}
+    unknown = set(fields) - {f.name for f in base.__dataclass_fields__.values()}
     if unknown:
         raise TypeError(f"unknown EnvConfig field(s): {', '.join(sorted(unknown))}")
-    if task is not None:
-        overrides["task"] = task
-    return _cached_env(base.replace(**overrides) if overrides else base)
+    return _cached_env(base.replace(**fields) if fields else base)

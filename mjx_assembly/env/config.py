@@ -10,12 +10,8 @@ import dataclasses
 import math
 from typing import Literal
 
-TASKS = ("square", "round")
-BACKENDS = ("mjx", "kinematic")
-
-
-class ConfigError(ValueError):
-    """A configuration value is out of range; the message names the field."""
+from mjx_assembly.configs import (ConfigError, check_bools, check_choices, check_non_negative,
+                                  check_numbers, check_positive)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -188,7 +184,10 @@ class EnvConfig:
     paper's start is 120° off it."""
 
     gamma: float = 0.99
-    """Discount used by the potential-based shaping term (must match the learner's γ)."""
+    """Discount γ (Table 3), the task's and the learner's alike: the potential-based shaping term
+    γΦ(s') − Φ(s) keeps the optimal policy only with the discount the learner bootstraps with, and
+    ``success_value_bonus`` is a discounted sum, so the one value lives here and the trainer's
+    (n-step) targets read it."""
 
     # --- collision test (Sec 5.1.2) ---
     force_rate_limit: float = 50.0
@@ -354,18 +353,13 @@ class EnvConfig:
 
     def __post_init__(self) -> None:
         check_numbers(self)
-        for field in dataclasses.fields(self):
-            if field.type == "bool" and not isinstance(getattr(self, field.name), bool):
-                raise ConfigError(f"{field.name} must be True or False, got {getattr(self, field.name)!r}")
-        if self.task not in TASKS:
-            raise ConfigError(f"task must be one of {TASKS}, got {self.task!r}")
-        if self.backend not in BACKENDS:
-            raise ConfigError(f"backend must be one of {BACKENDS}, got {self.backend!r}")
-        _positive(self, "clearance", "hole_depth", "control_dt", "physics_dt", "max_joint_step",
-                  "sigma", "position_tolerance", "angle_tolerance", "success_depth",
-                  "force_rate_limit", "torque_rate_limit", "workspace_radius", "max_translation_step",
-                  "max_rotation_step", "cartesian_damping", "obs_fine_position", "obs_fine_angle",
-                  "curriculum_top_height")
+        check_bools(self)
+        check_choices(self)
+        check_positive(self, "clearance", "hole_depth", "control_dt", "physics_dt", "max_joint_step",
+                       "sigma", "position_tolerance", "angle_tolerance", "success_depth",
+                       "force_rate_limit", "torque_rate_limit", "workspace_radius",
+                       "max_translation_step", "max_rotation_step", "cartesian_damping",
+                       "obs_fine_position", "obs_fine_angle", "curriculum_top_height")
         if self.shaft_width is not None and self.shaft_width <= 0:
             raise ConfigError(f"shaft_width must be > 0, got {self.shaft_width}")
         if self.physics_dt > self.control_dt:
@@ -378,8 +372,6 @@ class EnvConfig:
             raise ConfigError(f"lambda_z must lie in (0, 1) (Eq 25), got {self.lambda_z}")
         if self.success_depth > self.hole_depth:
             raise ConfigError("success_depth must not exceed hole_depth")
-        if self.action_space not in ("joint", "cartesian"):
-            raise ConfigError(f"action_space must be 'joint' or 'cartesian', got {self.action_space!r}")
         if not 0.0 <= self.fine_lateral_step <= self.max_translation_step:
             raise ConfigError(f"fine_lateral_step must lie in [0, max_translation_step = "
                               f"{self.max_translation_step}], got {self.fine_lateral_step}")
@@ -395,21 +387,15 @@ class EnvConfig:
             raise ConfigError("max_joint_step above 10° per step is outside the task's safety model")
         if self.max_episode_steps < 1:
             raise ConfigError("max_episode_steps must be >= 1")
-        if self.insertion_reward not in ("paper", "increasing"):
-            raise ConfigError("insertion_reward must be 'paper' or 'increasing'")
         if not 0.0 <= self.gamma <= 1.0:
             raise ConfigError("gamma must lie in [0, 1]")
         if len(self.start_qpos) != 6:
             raise ConfigError("start_qpos needs six joint angles")
         if len(self.hole_pos) != 3 or len(self.hole_pos_range) != 2:
             raise ConfigError("hole_pos needs (x, y, z) and hole_pos_range needs (dx, dy)")
-        for name in ("hole_pos_range", "start_noise", "hole_tilt_range", "hole_yaw_range",
-                     "shaping_potential", "shaping_orientation", "step_reward_weight",
-                     "curriculum_lateral_slope", "curriculum_joint_noise", "curriculum_top_angle"):
-            value = getattr(self, name)
-            values = value if isinstance(value, tuple) else (value,)
-            if any(v < 0 for v in values):
-                raise ConfigError(f"{name} must be >= 0, got {value}")
+        check_non_negative(self, "hole_pos_range", "start_noise", "hole_tilt_range", "hole_yaw_range",
+                           "shaping_potential", "shaping_orientation", "step_reward_weight",
+                           "curriculum_lateral_slope", "curriculum_joint_noise", "curriculum_top_angle")
         if not 0.0 < self.curriculum_axis_share < 1.0:
             raise ConfigError(f"curriculum_axis_share must lie in (0, 1), got {self.curriculum_axis_share}")
         if not 0.0 <= self.curriculum_paper_prob <= 1.0:
@@ -464,38 +450,6 @@ class EnvConfig:
         return dataclasses.replace(self, **changes)
 
 
-def check_numbers(config) -> None:
-    """Every ``float``, ``int`` and tuple-of-float field of a config dataclass holds finite numbers.
-
-    Run first in ``__post_init__``: a range test such as ``not x > 0`` lets NaN through (or, for
-    ``inf``, passes it), and a string from ``--env field=abc`` would fail inside a comparison with
-    a message that does not say what the field needs.
-    """
-    for field in dataclasses.fields(config):
-        kind = str(field.type).replace(" ", "")
-        value = getattr(config, field.name)
-        if kind == "float|None" and value is None:
-            continue
-        if kind in ("float", "float|None", "int"):
-            values = (value,)
-        elif kind.startswith("tuple[float"):
-            if not isinstance(value, tuple):
-                raise ConfigError(f"{field.name} needs a list of numbers, got {value!r}")
-            values = value
-        else:
-            continue
-        for v in values:
-            if kind == "int":
-                if not isinstance(v, int) or isinstance(v, bool):
-                    raise ConfigError(f"{field.name} needs an integer, got {value!r}")
-            elif not isinstance(v, (int, float)) or isinstance(v, bool):
-                what = "numbers" if isinstance(value, tuple) else "a number"
-                raise ConfigError(f"{field.name} needs {what}, got {value!r}")
-            elif not math.isfinite(v):
-                what = "hold finite numbers" if isinstance(value, tuple) else "be a finite number"
-                raise ConfigError(f"{field.name} must {what}, got {value!r}")
-
-
 def _check_uncertainty(config: EnvConfig) -> None:
     """The uncertainty, force-feedback, compliance and chamfer fields."""
     limits = {"hole_lateral_error": (0.01, "10 mm: beyond it the shaft misses the hole's fixture"),
@@ -539,25 +493,20 @@ def _check_uncertainty(config: EnvConfig) -> None:
                           "already has a rounded 5 mm lip")
 
 
-def _positive(config: EnvConfig, *names: str) -> None:
-    for name in names:
-        value = getattr(config, name)
-        if not value > 0:
-            raise ConfigError(f"{name} must be > 0, got {value}")
-
-
-def experiment_config(experiment: int, base: EnvConfig | None = None) -> EnvConfig:
-    """The four generalization experiments of Sec 5.3 as hole-pose settings.
+def experiment_settings(experiment: int) -> dict[str, object]:
+    """The four generalization experiments of Sec 5.3 as hole-pose settings of ``EnvConfig``.
 
     1: fixed pose; 2: position varied in the working plane (±0.1 m in x and y, our choice: the paper
     gives no range); 3: fixed position, hole tilted 45° about x (towards the robot); 4: both.
     """
-    base = base or EnvConfig()
     if experiment not in (1, 2, 3, 4):
         raise ConfigError(f"experiment must be 1, 2, 3 or 4, got {experiment}")
     vary = experiment in (2, 4)
     tilt = experiment in (3, 4)
-    return base.replace(
-        hole_pos_range=(0.1, 0.1) if vary else (0.0, 0.0),
-        hole_tilt=math.radians(45.0) if tilt else 0.0,
-    )
+    return {"hole_pos_range": (0.1, 0.1) if vary else (0.0, 0.0),
+            "hole_tilt": math.radians(45.0) if tilt else 0.0}
+
+
+def experiment_config(experiment: int, base: EnvConfig | None = None) -> EnvConfig:
+    """``base`` (default ``EnvConfig()``) at the hole pose of experiment ``experiment`` (Sec 5.3)."""
+    return (base or EnvConfig()).replace(**experiment_settings(experiment))

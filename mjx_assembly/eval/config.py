@@ -4,7 +4,8 @@ from __future__ import annotations
 
 import dataclasses
 
-from mjx_assembly.env.config import ConfigError, EnvConfig, experiment_config
+from mjx_assembly.configs import ConfigError
+from mjx_assembly.env.config import EnvConfig, experiment_config
 
 
 class EvalError(Exception):

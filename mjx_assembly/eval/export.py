@@ -15,11 +15,11 @@ import numpy as np
 
 from mjx_assembly import inference
 from mjx_assembly.cli_fields import OneLineParser
+from mjx_assembly.env.assembly import make_env
 from mjx_assembly.eval.config import EvalError
 from mjx_assembly.eval.policies import LoadedRun, load_run, read_run_config
 from mjx_assembly.eval.writers import config_dict
 from mjx_assembly.train.checkpoint import save_actor
-from mjx_assembly.train.trainer import build_env
 
 
 def export_policy(run_dir: str, out_dir: str, step: int | None = None) -> int:
@@ -47,7 +47,7 @@ def export_policy(run_dir: str, out_dir: str, step: int | None = None) -> int:
 def write_numpy_actor(run: LoadedRun, out_dir: str) -> None:
     """``out_dir/actor.npz`` + ``policy.json`` + ``policy.py``: the actor of ``run`` in the
     numpy-only form that ``mjx_assembly.inference.load`` runs."""
-    env = build_env(run.train_config)
+    env = make_env(run.train_config.env)
     mlp = run.actor_params["params"]["MLP_0"]
     names = sorted(mlp, key=lambda n: int(n.rsplit("_", 1)[1]))
     # agents.networks.Actor: ReLU between the dense layers, tanh on the last.
@@ -60,7 +60,7 @@ def write_numpy_actor(run: LoadedRun, out_dir: str) -> None:
               for ix, mask, act in zip(layout.obs_indices, layout.obs_mask, layout.action_indices)]
     spec = {
         "format": inference.FORMAT,
-        "algo": run.train_config.algo,
+        "algo": run.train_config.agent.algo,
         "num_seeds": run.num_seeds,
         "observation": {"size": int(env.obs_size),
                         "fields": [{"name": k, "indices": [int(i) for i in v]}

@@ -14,15 +14,15 @@ import jax.numpy as jnp
 import numpy as np
 
 from mjx_assembly.agents.algorithms import layout_for_env, make_model
-from mjx_assembly.env.config import ConfigError
+from mjx_assembly.configs import ConfigError
+from mjx_assembly.env.assembly import make_env
 from mjx_assembly.env.expert import make_expert
 from mjx_assembly.env.search import make_search
 from mjx_assembly.eval.config import EvalError
 from mjx_assembly.eval.rollout import Policy, obs_policy
 from mjx_assembly.names import display_name
 from mjx_assembly.train.checkpoint import CheckpointError, checkpoint_steps, one_line, restore_actor
-from mjx_assembly.train.config import TrainConfig
-from mjx_assembly.train.trainer import build_env
+from mjx_assembly.train.config import TrainConfig, run_identity
 
 
 @dataclasses.dataclass(frozen=True)
@@ -61,7 +61,7 @@ class LoadedRun:
 
 def run_label(config_json: dict | None, run_dir: str) -> str:
     """The paper's name for a run's algorithm (config.json), else the directory's name."""
-    algo = ((config_json or {}).get("config") or {}).get("algo")
+    algo, _ = run_identity((config_json or {}).get("config") or {})
     if algo:
         return display_name(str(algo))
     return os.path.basename(os.path.normpath(run_dir))
@@ -106,8 +106,9 @@ def load_run(run_dir: str, step: int | None = None, env=None,
     ckpt_dir = os.path.join(os.path.abspath(run_dir), "checkpoints")
     if not os.path.isdir(ckpt_dir):
         raise EvalError(f"checkpoint {run_dir!r}: no checkpoints/ directory")
-    env = env or build_env(train_config)
-    model = make_model(train_config, layout_for_env(train_config.algo, env), env.obs_size, env.action_size)
+    env = env or make_env(train_config.env)
+    model = make_model(train_config.agent, layout_for_env(train_config.agent.algo, env), env.obs_size,
+                       env.action_size)
     num_seeds = train_config.num_seeds
     steps = checkpoint_steps(ckpt_dir)
     if not steps:

@@ -16,7 +16,8 @@ from typing import Any
 
 import numpy as np
 
-from mjx_assembly.env.config import ConfigError, EnvConfig
+from mjx_assembly.configs import ConfigError
+from mjx_assembly.env.config import EnvConfig
 from mjx_assembly.eval.tables import _fmt, _pct, _unique, markdown_table, text_table
 
 LATERAL_MM = (0.0, 0.25, 0.5, 1.0, 2.0)

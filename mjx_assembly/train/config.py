@@ -1,102 +1,43 @@
 """The run configuration (``TrainConfig``) and its named presets.
 
-A preset is the paper's settings (Table 3) or a measured recipe; every lever's reason is in the
-docstring of its field and in benchmarks/LEVERS_CPU.md.
+One config tree, each fact in one place: a run holds the task (``env``, an ``EnvConfig``), the
+update (``agent``, an ``AgentConfig``) and how the trainer runs them (the fields here). The task's
+``task``, ``backend``, ``max_episode_steps`` and ``gamma`` exist only in the env config, so a run's
+env and learner cannot disagree. Every field name is unique across the three, so ``replace`` and
+the presets name a setting without saying where it lives.
+
+A preset is data: the settings it changes from the defaults (the paper's, Table 3), each lever's
+reason in the docstring of its field and in benchmarks/LEVERS_CPU.md.
+
+config.json holds ``to_dict()``; ``from_dict`` also reads the flat layout of earlier versions (the
+shipped checkpoints'), in which the run config repeated the env's fields and listed the others as
+``env_overrides`` on top of an ``experiment``.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import math
-from typing import Any, Literal
+from typing import Any, Literal, Mapping
 
-from mjx_assembly.agents.algorithms import ALGORITHMS
-from mjx_assembly.env.config import BACKENDS, TASKS, ConfigError, EnvConfig, check_numbers, experiment_config
+from mjx_assembly.agents.config import AgentConfig
+from mjx_assembly.configs import (ConfigError, check_choices, check_non_negative, check_numbers,
+                                  check_positive, field_names, from_json, to_json)
+from mjx_assembly.env.config import EnvConfig, experiment_config
 
-PRESETS_DOC = {
-    "paper": "Table 3: γ 0.99, actor lr 1e-4, critic lr 1e-3, τ 0.01, batch 64, 15000 episodes.",
-    "gpu": "thousands of envs on one GPU: 4096 envs, batch 4096, 16 updates per vector step.",
-    "cpu": "tiny, unguided: kinematic toy env with a start near the hole (50-step episodes, "
-           "shaping, joint angles observed, TD3 tricks), 16 envs, small nets; its return rises "
-           "but its success stays near 0.",
-    "cpu_guided": "kinematic toy (with rigid walls) from the paper's start pose with expert guidance "
-                  "(a quarter of the envs run the scripted expert, behaviour cloning toward its "
-                  "labels on every state), Cartesian actions (1 mm sideways near the hole), joint "
-                  "angles and hole-frame pose "
-                  "observed, shaping, success value bonus, TD3 tricks; CPU-sized.",
-    "gpu_guided": "the guided levers of cpu_guided on the mjx env at GPU scale: 4096 envs, batch "
-                  "4096, 16 updates per vector step.",
-    "cpu_rl": "reward only, no scripted expert anywhere: kinematic toy, a start-state curriculum "
-              "from inside the bore out to the paper's start pose (inverse kinematics, difficulty "
-              "raised with the success rate), Cartesian actions, hole-frame pose observed, shaping "
-              "towards the assembled pose, success value bonus, TD3 tricks; CPU-sized.",
-    "gpu_rl": "the levers of cpu_rl on the mjx env at GPU scale: 4096 envs, batch 4096, 16 updates "
-              "per vector step.",
-}
-
-# The levers of the reward-only presets. No expert: expert_fraction and bc_weight stay 0, so no
-# expert action is computed, stored or learnt from, and starts come from geometry and inverse
-# kinematics (the env's start_curriculum).
-_RL = dict(
-    twin_critics=True, target_noise=0.2, policy_delay=2, exploration_noise=0.1,
-    exploration_noise_min=0.01, greedy_fraction=0.0625, n_step=3, max_episode_steps=300,
-    reward_scale=0.01, action_penalty=0.1,
-    env_overrides=(("shaping_potential", 10.0), ("shaping_orientation", 1.0),
-                   ("shaping_target_depth", 0.095),
-                   ("obs_joint_angles", True), ("obs_relative_pose", True),
-                   ("success_value_bonus", True), ("insertion_reward", "increasing"),
-                   ("action_space", "cartesian"), ("fine_lateral_step", 0.0002),
-                   ("fine_rotation_step", 0.0017453), ("obs_fine_position", 0.001),
-                   ("obs_fine_angle", 0.0087266), ("start_curriculum", True)),
-)
-
-# What ``python train.py`` runs without a GPU: the one place that names it, so that a better CPU
-# preset (e.g. a reward-only one) replaces it here. The budget makes that first run end, within a
-# few minutes on a CPU, with an actor that assembles, and noise-free envs report that honestly while
-# it trains (greedy_success_rate); both are flags like any other, shown in train.py's start-up line.
-DEFAULT_CPU_PRESET = "cpu_guided"
-DEFAULT_CPU_OVERRIDES: dict[str, Any] = {"total_episodes": 400, "greedy_fraction": 0.125}
-# Measured (benchmarks/LEVERS_CPU.md, "The default CPU run"): seeds 0, 1, 2.
-DEFAULT_CPU_EXPECTED = ("expected on the kinematic toy: 100% noise-free success from chunk 5-12 on, "
-                        "and 32/32 of eval.py's deterministic trials (seeds 0-2 measured)")
-
-# The levers the guided presets share (benchmarks/LEVERS_CPU.md measures each of them).
-# Cartesian actions are what made the learned actor precise enough to insert (0/32 deterministic
-# successes with joint actions, 32/32 with Cartesian ones, same budget; LEVERS_CPU.md, runs E-H).
-# 1 mm sideways units near the hole took the same three seeds from 0/3 to 3/3 on the toy at 60 and
-# at 120 chunks (LEVERS_CPU.md, "Finer sideways action units").
-_GUIDED = dict(
-    expert_fraction=0.25, expert_noise=0.0, bc_weight=100.0, bc_q_normalize=True,
-    twin_critics=True, target_noise=0.2, policy_delay=2, exploration_noise=0.1,
-    max_episode_steps=150,
-    env_overrides=(("shaping_potential", 1.0), ("obs_joint_angles", True),
-                   ("obs_relative_pose", True), ("success_value_bonus", True),
-                   ("action_space", "cartesian"), ("fine_lateral_step", 0.001)),
-)
+SCHEMA = 2
+"""Version of ``TrainConfig.to_dict``'s layout; 1 (no ``schema`` key) is the flat one before it."""
 
 
 @dataclasses.dataclass(frozen=True)
 class TrainConfig:
     """One training run. Defaults are the paper preset (Table 3) unless a docstring says otherwise."""
 
-    # --- what to train ---
-    algo: Literal["dmddpg", "maddpg", "ddpg"] = "dmddpg"
-    """DMDDPG (Sec 3.3), MADDPG (Sec 2.1) or single-agent DDPG (Sec 4.3.1)."""
+    env: EnvConfig = EnvConfig()
+    """The task: hole, physics backend, episode length, discount, observations, rewards, starts."""
 
-    task: Literal["square", "round"] = "square"
-    """Which hole (Sec 4.2.2)."""
-
-    backend: Literal["mjx", "kinematic"] = "mjx"
-    """Env physics: 'mjx' contact physics, or the 'kinematic' toy (no contact)."""
-
-    experiment: Literal[1, 2, 3, 4] = 1
-    """Hole-pose randomization of Sec 5.3: 1 fixed, 2 position varied, 3 tilted 45°, 4 both."""
-
-    max_episode_steps: int = 1000
-    """Env step limit per episode (truncation, bootstrapped)."""
-
-    env_overrides: tuple[tuple[str, Any], ...] = ()
-    """Extra ``EnvConfig`` fields as (name, value) pairs, applied after the experiment's settings."""
+    agent: AgentConfig = AgentConfig()
+    """The update: algorithm, networks, optimizers, TD3 and behaviour-cloning terms."""
 
     # --- scale ---
     num_envs: int = 64
@@ -112,28 +53,7 @@ class TrainConfig:
     seed: int = 0
     """Base PRNG seed; with several seeds, seed s uses split(PRNGKey(seed), num_seeds)[s]."""
 
-    # --- networks and optimization (Table 3, Sec 4.2.1) ---
-    hidden_width: int = 256
-    """Width of the two hidden layers of every actor and critic (3 dense layers each; the paper
-    gives no width)."""
-
-    critic_layer_norm: bool = False
-    """Layer normalization after each hidden layer of every critic (not in the paper). It bounds
-    the features a critic's TD targets feed back into, the usual remedy when many updates per
-    env step let off-policy Q estimates drift (Ball et al. 2023, Nauman et al. 2024)."""
-
-    gamma: float = 0.99
-    """Discount γ (Table 3); also passed to the env's potential-based shaping."""
-
-    actor_lr: float = 1e-4
-    """Adam learning rate of the actors α^π (Table 3)."""
-
-    critic_lr: float = 1e-3
-    """Adam learning rate of all critics α^Q (Table 3)."""
-
-    tau: float = 0.01
-    """Soft target update rate τ (Table 3)."""
-
+    # --- feeding the update ---
     batch_size: int = 64
     """Transitions per gradient update (Table 3: 64)."""
 
@@ -146,20 +66,8 @@ class TrainConfig:
     returns span -100 (collision) to several hundred (success with its value bonus); the critics fit
     targets of order one faster and their gradients do not swamp the actors'."""
 
-    action_penalty: float = 0.0
-    """Weight of mean ||π(o)||² in the actor loss (0: paper). Keeps the tanh actor out of
-    saturation where the critic's extrapolation points past ±1."""
-
-    saturation_penalty: float = 0.0
-    """Weight of mean Σ max(|z| − 1.5, 0)² in the actor loss, z the actor's logits before its tanh
-    (0: off). Unlike ``action_penalty`` it leaves actions up to ±0.9 free, so it does not slow the
-    approach, and it still pulls back an actor whose tanh has saturated."""
-
-    max_grad_norm: float = 0.0
-    """Clip gradients to this global norm; 0 disables (paper)."""
-
-    local_critic_weight: float = 1.0
-    """Weight of the local-critic path in the DMDDPG actor loss (Eq 16 adds them: 1)."""
+    n_step: int = 1
+    """Length of the n-step return sum (1: the paper's one-step targets)."""
 
     # --- exploration (Table 2 line 8: a = π(o) + N) ---
     exploration_noise: float = 0.1
@@ -193,26 +101,14 @@ class TrainConfig:
     replay_capacity: int = 1_000_000
     """Transitions the replay buffer holds (rounded up to whole vector steps)."""
 
-    # --- optional TD3 / n-step (off in the paper preset) ---
-    twin_critics: bool = False
-    """Two critics of each kind, bootstrapping from the min of their targets (TD3)."""
-
-    target_noise: float = 0.0
-    """Std of the target policy smoothing noise (TD3: 0.2); 0 disables."""
-
-    target_noise_clip: float = 0.5
-    """Clip of the target smoothing noise."""
-
-    policy_delay: int = 1
-    """Update actors and targets every this many critic updates (TD3: 2)."""
-
-    n_step: int = 1
-    """Length of the n-step return sum (1: the paper's one-step targets)."""
+    # --- replay ---
+    replay_capacity: int = 1_000_000
+    """Transitions the replay buffer holds (rounded up to whole vector steps)."""
 
     # --- expert guidance (not in the paper; off in the paper preset) ---
     expert_fraction: float = 0.0
     """Share of the envs (the first round(f·num_envs)) that act with the scripted expert
-    (``expert.make_expert``) plus ``expert_noise`` instead of the actor, from the first step on, so
+    (``env.expert.make_expert``) plus ``expert_noise`` instead of the actor, from the first step on, so
     that the replay holds successful insertions that random exploration never finds. Their
     episodes count in ``total_episodes``; ``learner_*`` chunk metrics cover the other envs only."""
 
@@ -227,23 +123,6 @@ class TrainConfig:
 
     expert_align_angle: float = math.radians(0.2)
     """The expert's orientation gate for the descent, rad (its default 0.2°)."""
-
-    bc_weight: float = 0.0
-    """Weight of the behaviour-cloning term mean ||π(o) − a*||² in the actor loss, a* the expert's
-    action stored with every transition (learner envs' too: DAgger-like labels on the learner's own
-    states). 0 disables it, and then no labels are computed or stored unless expert_fraction > 0."""
-
-    bc_anneal_steps: int = 0
-    """Anneal the BC weight linearly to 0 over this many gradient updates, handing the actor over to
-    the critics; 0 keeps it constant."""
-
-    bc_q_filter: bool = False
-    """Clone only where the global critic rates the expert's action above the actor's,
-    Q(S, a*) > Q(S, π(o)) (Nair et al. 2018), so the actor may outgrow a worse teacher."""
-
-    bc_q_normalize: bool = False
-    """Divide the critic terms of the actor loss by their own magnitude (TD3+BC, Fujimoto & Gu
-    2021), so that ``bc_weight`` is a ratio that does not depend on the scale of the returns."""
 
     # --- start-state curriculum (with the env's ``start_curriculum``; not in the paper) ---
     curriculum_step: float = 0.05
@@ -271,68 +150,39 @@ class TrainConfig:
     """Checkpoints kept on disk (the newest)."""
 
     def __post_init__(self) -> None:
-        def fail(msg: str) -> None:
-            raise ConfigError(msg)
-
+        if not isinstance(self.env, EnvConfig) or not isinstance(self.agent, AgentConfig):
+            raise ConfigError("env must be an EnvConfig and agent an AgentConfig")
         check_numbers(self)
-        if self.algo not in ALGORITHMS:
-            fail(f"algo must be one of {tuple(ALGORITHMS)}, got {self.algo!r}")
-        if self.task not in TASKS:
-            fail(f"task must be one of {TASKS}, got {self.task!r}")
-        if self.backend not in BACKENDS:
-            fail(f"backend must be one of {BACKENDS}, got {self.backend!r}")
-        if self.experiment not in (1, 2, 3, 4):
-            fail(f"experiment must be 1, 2, 3 or 4, got {self.experiment}")
-        for name in ("max_episode_steps", "num_envs", "total_episodes", "num_seeds", "hidden_width",
-                     "batch_size", "updates_per_step", "policy_delay", "n_step", "steps_per_chunk",
-                     "checkpoint_every", "keep_checkpoints", "replay_capacity", "curriculum_min_episodes"):
-            value = getattr(self, name)
-            if not isinstance(value, int) or isinstance(value, bool) or value < 1:
-                fail(f"{name} must be an integer >= 1, got {value!r}")
+        check_choices(self)
+        for name in ("num_envs", "total_episodes", "num_seeds", "batch_size", "updates_per_step",
+                     "n_step", "steps_per_chunk", "checkpoint_every", "keep_checkpoints",
+                     "replay_capacity", "curriculum_min_episodes"):
+            if getattr(self, name) < 1:
+                raise ConfigError(f"{name} must be an integer >= 1, got {getattr(self, name)!r}")
         if self.warmup_steps < 0:
-            fail(f"warmup_steps must be >= 0, got {self.warmup_steps}")
-        if not 0.0 <= self.gamma <= 1.0:
-            fail(f"gamma must lie in [0, 1], got {self.gamma}")
-        if not 0.0 < self.tau <= 1.0:
-            fail(f"tau must lie in (0, 1], got {self.tau}")
-        for name in ("actor_lr", "critic_lr", "reward_scale"):
-            if not getattr(self, name) > 0:
-                fail(f"{name} must be > 0, got {getattr(self, name)}")
-        for name in ("max_grad_norm", "exploration_noise", "target_noise", "target_noise_clip",
-                     "local_critic_weight", "action_penalty", "saturation_penalty"):
-            if getattr(self, name) < 0:
-                fail(f"{name} must be >= 0, got {getattr(self, name)}")
+            raise ConfigError(f"warmup_steps must be >= 0, got {self.warmup_steps}")
+        check_positive(self, "reward_scale", "expert_align_position", "expert_align_angle")
+        check_non_negative(self, "exploration_noise", "expert_noise")
         if not 0.0 <= self.exploration_noise_min <= self.exploration_noise:
-            fail(f"exploration_noise_min must lie in [0, exploration_noise = {self.exploration_noise}], "
-                 f"got {self.exploration_noise_min}")
+            raise ConfigError(f"exploration_noise_min must lie in [0, exploration_noise = "
+                              f"{self.exploration_noise}], got {self.exploration_noise_min}")
         if not 0.0 <= self.ou_theta <= 1.0:
-            fail(f"ou_theta must lie in [0, 1], got {self.ou_theta}")
-        if self.noise_type not in ("gaussian", "ou"):
-            fail(f"noise_type must be 'gaussian' or 'ou', got {self.noise_type!r}")
-        for name in ("expert_noise", "bc_weight"):
-            if getattr(self, name) < 0:
-                fail(f"{name} must be >= 0, got {getattr(self, name)}")
-        for name in ("expert_align_position", "expert_align_angle"):
-            if not getattr(self, name) > 0:
-                fail(f"{name} must be > 0, got {getattr(self, name)}")
+            raise ConfigError(f"ou_theta must lie in [0, 1], got {self.ou_theta}")
         if not 0.0 <= self.expert_fraction <= 1.0:
-            fail(f"expert_fraction must lie in [0, 1], got {self.expert_fraction}")
+            raise ConfigError(f"expert_fraction must lie in [0, 1], got {self.expert_fraction}")
         if not 0.0 <= self.greedy_fraction < 1.0:
-            fail(f"greedy_fraction must lie in [0, 1), got {self.greedy_fraction}")
+            raise ConfigError(f"greedy_fraction must lie in [0, 1), got {self.greedy_fraction}")
         if self.num_expert_envs + self.num_greedy_envs > self.num_envs:
-            fail(f"expert_fraction {self.expert_fraction} and greedy_fraction {self.greedy_fraction} "
-                 f"leave no room in {self.num_envs} envs ({self.num_expert_envs} expert + "
-                 f"{self.num_greedy_envs} greedy)")
-        if not isinstance(self.bc_anneal_steps, int) or self.bc_anneal_steps < 0:
-            fail(f"bc_anneal_steps must be an integer >= 0, got {self.bc_anneal_steps!r}")
+            raise ConfigError(f"expert_fraction {self.expert_fraction} and greedy_fraction "
+                              f"{self.greedy_fraction} leave no room in {self.num_envs} envs "
+                              f"({self.num_expert_envs} expert + {self.num_greedy_envs} greedy)")
         if not 0.0 <= self.curriculum_step <= 1.0:
-            fail(f"curriculum_step must lie in [0, 1], got {self.curriculum_step}")
+            raise ConfigError(f"curriculum_step must lie in [0, 1], got {self.curriculum_step}")
         if not 0.0 <= self.curriculum_demote <= self.curriculum_promote <= 1.0:
-            fail(f"curriculum_demote ({self.curriculum_demote}) and curriculum_promote "
-                 f"({self.curriculum_promote}) must satisfy 0 <= demote <= promote <= 1")
+            raise ConfigError(f"curriculum_demote ({self.curriculum_demote}) and curriculum_promote "
+                              f"({self.curriculum_promote}) must satisfy 0 <= demote <= promote <= 1")
         if self.replay_slots < self.n_step + 1:
-            fail("replay_capacity must hold more than n_step vector steps")
-        self.env_config()  # validates the env fields (raises ConfigError naming the field)
+            raise ConfigError("replay_capacity must hold more than n_step vector steps")
 
     # --- derived ---
     @property
@@ -343,7 +193,7 @@ class TrainConfig:
     @property
     def uses_expert(self) -> bool:
         """The scripted expert runs in this config (acting in some envs, or labelling for BC)."""
-        return self.expert_fraction > 0 or self.bc_weight > 0
+        return self.expert_fraction > 0 or self.agent.bc_weight > 0
 
     @property
     def num_expert_envs(self) -> int:
@@ -361,83 +211,204 @@ class TrainConfig:
         """Random-action vector steps before learning; at least n_step so sampling is valid."""
         return max(-(-self.warmup_steps // self.num_envs), self.n_step)
 
-    def env_config(self) -> EnvConfig:
-        """The EnvConfig of this run: task, backend, step limit, the experiment's hole pose, overrides."""
-        names = {f.name for f in dataclasses.fields(EnvConfig)}
-        for key, _ in self.env_overrides:
-            if key not in names:
-                raise ConfigError(f"env override {key!r} is not an EnvConfig field")
-        base = EnvConfig(task=self.task, backend=self.backend, max_episode_steps=self.max_episode_steps,
-                         gamma=self.gamma)
-        return experiment_config(self.experiment, base).replace(**dict(self.env_overrides))
-
-    def replace(self, **changes) -> "TrainConfig":
-        return dataclasses.replace(self, **changes)
+    def replace(self, **changes: Any) -> "TrainConfig":
+        """A copy with ``changes``: fields of this class (``env`` and ``agent`` whole included) or of
+        ``EnvConfig`` / ``AgentConfig`` by name, which change that part (see ``setting_home``)."""
+        parts: dict[str, dict[str, Any]] = {"run": {}, "env": {}, "agent": {}}
+        for name, value in changes.items():
+            parts[setting_home(name)][name] = value
+        env = parts["run"].pop("env", self.env)
+        agent = parts["run"].pop("agent", self.agent)
+        return dataclasses.replace(self, env=env.replace(**parts["env"]) if parts["env"] else env,
+                                   agent=agent.replace(**parts["agent"]) if parts["agent"] else agent,
+                                   **parts["run"])
 
     def to_dict(self) -> dict:
-        d = dataclasses.asdict(self)
-        d["env_overrides"] = {k: v for k, v in self.env_overrides}
-        return d
+        """config.json's ``config``: the whole tree, every field of every part."""
+        return {"schema": SCHEMA, **to_json(self)}
 
     @classmethod
-    def from_dict(cls, d: dict) -> "TrainConfig":
-        d = dict(d)
-        overrides = d.get("env_overrides", {})
-        if isinstance(overrides, dict):
-            overrides = overrides.items()
-        d["env_overrides"] = tuple((k, tuple(v) if isinstance(v, list) else v) for k, v in overrides)
-        return cls(**d)
+    def from_dict(cls, data: Mapping[str, Any]) -> "TrainConfig":
+        """The config of a config.json's ``config``, in this layout or the earlier flat one;
+        ``ConfigError`` (naming the field) for one this version cannot read."""
+        data = dict(data)
+        schema = data.pop("schema", 1)
+        if schema == 1:
+            data = _from_flat(data)
+        elif schema != SCHEMA:
+            raise ConfigError(f"config schema {schema!r} is newer than this version's ({SCHEMA})")
+        return from_json(cls, data)
 
 
-def preset(name: str, **overrides) -> TrainConfig:
-    """A named preset with overrides: 'paper' (Table 3), 'gpu' (thousands of envs), 'cpu' (tiny), or
-    the expert-guided 'cpu_guided' / 'gpu_guided' (not the paper's method: see ``PRESETS_DOC``)."""
-    if name == "paper":
-        base = TrainConfig()
-    elif name == "gpu":
-        # Not the paper's: batch 64 cannot keep up with 4096 envs. One update of 4096 per 256 new
-        # transitions (16 updates per vector step of 4096).
-        base = TrainConfig(num_envs=4096, batch_size=4096, updates_per_step=16,
-                           replay_capacity=4_000_000, warmup_steps=100_000, steps_per_chunk=50)
-    elif name == "cpu":
-        # The kinematic toy with a start near the hole, short episodes and shaping toward the hole,
-        # so that a CPU run shows learning within minutes. Not the paper's task difficulty.
-        # TD3's twin critics and target smoothing keep the small critics from overestimating
-        # (without them Q drifted far above the returns in this setting); joint angles in the
-        # observations (not in the paper's S) made all three algorithms learn more reliably.
-        base = TrainConfig(backend="kinematic", num_envs=16, hidden_width=64, total_episodes=2500,
-                           max_episode_steps=50, batch_size=128, updates_per_step=2,
-                           actor_lr=1e-3, replay_capacity=50_000, warmup_steps=1000,
-                           exploration_noise=0.2, steps_per_chunk=50, checkpoint_every=10,
-                           twin_critics=True, target_noise=0.2, policy_delay=2,
-                           env_overrides=(("shaping_potential", 1.0), ("obs_joint_angles", True)))
-    elif name == "cpu_guided":
-        # The paper's start pose and success test (1 mm / 1°), which no unguided learner here
-        # ever solved; 150-step episodes (the expert needs 64-93 steps).
-        base = TrainConfig(backend="kinematic", num_envs=16, hidden_width=128, total_episodes=1000,
-                           batch_size=256, updates_per_step=4, actor_lr=1e-3, replay_capacity=100_000,
-                           warmup_steps=1000, steps_per_chunk=50, checkpoint_every=10, **_GUIDED)
-    elif name == "cpu_rl":
-        base = TrainConfig(backend="kinematic", num_envs=32, hidden_width=128, total_episodes=20_000,
-                           batch_size=256, updates_per_step=4, actor_lr=1e-3, replay_capacity=100_000,
-                           warmup_steps=1000, steps_per_chunk=50, checkpoint_every=10, **_RL)
-    elif name == "gpu_rl":
-        # The hole pose drawn per episode as the randomized guided runs were trained (position
-        # ±0.1 m, tilt uniform in [-7.5°, 47.5°]): one policy for all four experiments of Sec 5.3.
-        rl = dict(_RL, env_overrides=_RL["env_overrides"] + (("hole_tilt", 0.34906585),
-                                                             ("hole_tilt_range", 0.47996554)))
-        base = TrainConfig(num_envs=4096, batch_size=4096, updates_per_step=16, actor_lr=1e-3,
-                           replay_capacity=4_000_000, warmup_steps=100_000, steps_per_chunk=50,
-                           total_episodes=20_000_000, experiment=4, **rl)
-    elif name == "gpu_guided":
-        base = TrainConfig(num_envs=4096, batch_size=4096, updates_per_step=16, actor_lr=1e-3,
-                           replay_capacity=4_000_000, warmup_steps=100_000, steps_per_chunk=50,
-                           total_episodes=200_000, **_GUIDED)
-    else:
-        raise ConfigError(f"preset must be one of {tuple(PRESETS_DOC)}, got {name!r}")
-    if "env_overrides" in overrides:
-        # --env adds to the preset's env settings (later wins) rather than replacing them.
-        merged = dict(base.env_overrides)
-        merged.update(dict(overrides["env_overrides"]))
-        overrides = {**overrides, "env_overrides": tuple(merged.items())}
-    return base.replace(**overrides) if overrides else base
+def setting_home(name: str) -> str:
+    """Where a setting lives: 'run' (a ``TrainConfig`` field, ``env`` and ``agent`` included),
+    'env' (an ``EnvConfig`` field) or 'agent' (an ``AgentConfig`` field); ``ConfigError`` for a name
+    none of them has."""
+    if name in _HOMES:
+        return _HOMES[name]
+    raise ConfigError(f"{name!r} is not a setting of TrainConfig, EnvConfig or AgentConfig")
+
+
+def _homes() -> dict[str, str]:
+    homes: dict[str, str] = {}
+    for home, cls in (("run", TrainConfig), ("env", EnvConfig), ("agent", AgentConfig)):
+        for name in field_names(cls):
+            if name in homes:  # a name in two parts would make ``replace`` ambiguous
+                raise TypeError(f"setting {name!r} is a field of two configs")
+            homes[name] = home
+    return homes
+
+
+_HOMES = _homes()
+
+
+def _from_flat(data: dict) -> dict:
+    """The earlier layout: the run config repeated ``task``, ``backend``, ``max_episode_steps`` and
+    ``gamma`` of the env, named an ``experiment``, and held the other env fields as
+    ``env_overrides`` applied after both (so an override won). The env is rebuilt exactly as that
+    version built it; a discount given twice with two values cannot be read as one run."""
+    data = dict(data)
+    overrides = data.pop("env_overrides", {})
+    overrides = dict(overrides.items() if isinstance(overrides, dict) else overrides)
+    overrides = {k: tuple(v) if isinstance(v, list) else v for k, v in overrides.items()}
+    experiment = data.pop("experiment", 1)
+    base = {k: data.pop(k) for k in ("task", "backend", "max_episode_steps", "gamma") if k in data}
+    if "gamma" in overrides and "gamma" in base and overrides["gamma"] != base["gamma"]:
+        raise ConfigError(f"gamma is given twice ({base['gamma']} for the learner, {overrides['gamma']} "
+                          "for the env): a run has one discount")
+    unknown = sorted(set(overrides) - set(field_names(EnvConfig)))
+    if unknown:
+        raise ConfigError(f"env override {unknown[0]!r} is not an EnvConfig field")
+    env = experiment_config(experiment, EnvConfig(**base)).replace(**overrides)
+    agent = {k: data.pop(k) for k in field_names(AgentConfig) if k in data}
+    return {"env": to_json(env), "agent": agent, **data}
+
+
+def run_identity(config: Mapping[str, Any]) -> tuple[str | None, str | None]:
+    """(algorithm, hole) a stored config names, in either layout, without validating the rest:
+    for labels and plots, which must read any run directory."""
+    agent = config.get("agent") if isinstance(config.get("agent"), Mapping) else config
+    env = config.get("env") if isinstance(config.get("env"), Mapping) else config
+    task = env.get("task")
+    overrides = config.get("env_overrides")
+    if isinstance(overrides, Mapping) and "task" in overrides:  # an override won in that layout
+        task = overrides["task"]
+    return agent.get("algo"), task
+
+
+# --- presets ----------------------------------------------------------------------------------------
+
+@dataclasses.dataclass(frozen=True)
+class Preset:
+    """A named starting point for a run."""
+
+    doc: str
+    """What it is for, in a sentence or two (train.py's ``--help``)."""
+
+    settings: Mapping[str, Any]
+    """What it changes from ``TrainConfig()``, by setting name (``TrainConfig.replace``)."""
+
+
+
+# Not the paper's: batch 64 cannot keep up with 4096 envs. One update of 4096 per 256 new
+# transitions (16 updates per vector step of 4096).
+_GPU_SCALE = dict(num_envs=4096, batch_size=4096, updates_per_step=16, replay_capacity=4_000_000,
+                  warmup_steps=100_000, steps_per_chunk=50)
+
+# The kinematic toy with a start near the hole, short episodes and shaping toward the hole, so that
+# a CPU run shows learning within minutes. Not the paper's task difficulty. TD3's twin critics and
+# target smoothing keep the small critics from overestimating (without them Q drifted far above the
+# returns in this setting); joint angles in the observations (not in the paper's S) made all three
+# algorithms learn more reliably.
+_CPU = dict(backend="kinematic", num_envs=16, hidden_width=64, total_episodes=2500,
+            max_episode_steps=50, batch_size=128, updates_per_step=2, actor_lr=1e-3,
+            replay_capacity=50_000, warmup_steps=1000, exploration_noise=0.2, steps_per_chunk=50,
+            checkpoint_every=10, twin_critics=True, target_noise=0.2, policy_delay=2,
+            shaping_potential=1.0, obs_joint_angles=True)
+
+# The CPU scale of the guided and reward-only presets.
+_CPU_SMALL = dict(backend="kinematic", hidden_width=128, batch_size=256, updates_per_step=4,
+                  actor_lr=1e-3, replay_capacity=100_000, warmup_steps=1000, steps_per_chunk=50,
+                  checkpoint_every=10)
+
+# The levers the guided presets share (benchmarks/LEVERS_CPU.md measures each of them): the paper's
+# start pose and success test (1 mm / 1°), which no unguided learner here ever solved, with
+# 150-step episodes (the expert needs 64-93 steps). Cartesian actions are what made the learned
+# actor precise enough to insert (0/32 deterministic successes with joint actions, 32/32 with
+# Cartesian ones, same budget; LEVERS_CPU.md, runs E-H). 1 mm sideways units near the hole took the
+# same three seeds from 0/3 to 3/3 on the toy at 60 and at 120 chunks (LEVERS_CPU.md, "Finer
+# sideways action units").
+_GUIDED = dict(expert_fraction=0.25, expert_noise=0.0, bc_weight=100.0, bc_q_normalize=True,
+               twin_critics=True, target_noise=0.2, policy_delay=2, exploration_noise=0.1,
+               max_episode_steps=150, shaping_potential=1.0, obs_joint_angles=True,
+               obs_relative_pose=True, success_value_bonus=True, action_space="cartesian",
+               fine_lateral_step=0.001)
+
+# The levers of the reward-only presets. No expert: expert_fraction and bc_weight stay 0, so no
+# expert action is computed, stored or learnt from, and starts come from geometry and inverse
+# kinematics (the env's start_curriculum).
+_RL = dict(twin_critics=True, target_noise=0.2, policy_delay=2, exploration_noise=0.1,
+           exploration_noise_min=0.01, greedy_fraction=0.0625, n_step=3, max_episode_steps=300,
+           reward_scale=0.01, action_penalty=0.1, shaping_potential=10.0, shaping_orientation=1.0,
+           shaping_target_depth=0.095, obs_joint_angles=True, obs_relative_pose=True,
+           success_value_bonus=True, insertion_reward="increasing", action_space="cartesian",
+           fine_lateral_step=0.0002, fine_rotation_step=0.0017453, obs_fine_position=0.001,
+           obs_fine_angle=0.0087266, start_curriculum=True)
+
+# The hole pose drawn per episode as the randomized guided runs were trained (experiment 4's
+# position ±0.1 m, tilt uniform in [-7.5°, 47.5°]): one policy for all four experiments of Sec 5.3.
+_RANDOMIZED_HOLE = dict(hole_pos_range=(0.1, 0.1), hole_tilt=0.34906585, hole_tilt_range=0.47996554)
+
+PRESETS: dict[str, Preset] = {
+    "paper": Preset(
+        "Table 3: γ 0.99, actor lr 1e-4, critic lr 1e-3, τ 0.01, batch 64, 15000 episodes.",
+        {}),
+    "gpu": Preset(
+        "thousands of envs on one GPU: 4096 envs, batch 4096, 16 updates per vector step.",
+        _GPU_SCALE),
+    "cpu": Preset(
+        "tiny, unguided: kinematic toy env with a start near the hole (50-step episodes, shaping, "
+        "joint angles observed, TD3 tricks), 16 envs, small nets; its return rises but its "
+        "success stays near 0.",
+        _CPU),
+    "cpu_guided": Preset(
+        "kinematic toy (with rigid walls) from the paper's start pose with expert guidance (a "
+        "quarter of the envs run the scripted expert, behaviour cloning toward its labels on "
+        "every state), Cartesian actions (1 mm sideways near the hole), joint angles and "
+        "hole-frame pose observed, shaping, success value bonus, TD3 tricks; CPU-sized.",
+        {**_CPU_SMALL, "num_envs": 16, "total_episodes": 1000, **_GUIDED}),
+    "gpu_guided": Preset(
+        "the guided levers of cpu_guided on the mjx env at GPU scale: 4096 envs, batch 4096, 16 "
+        "updates per vector step.",
+        {**_GPU_SCALE, "actor_lr": 1e-3, "total_episodes": 200_000, **_GUIDED}),
+    "cpu_rl": Preset(
+        "reward only, no scripted expert anywhere: kinematic toy, a start-state curriculum from "
+        "inside the bore out to the paper's start pose (inverse kinematics, difficulty raised "
+        "with the success rate), Cartesian actions, hole-frame pose observed, shaping towards the "
+        "assembled pose, success value bonus, TD3 tricks; CPU-sized.",
+        {**_CPU_SMALL, "num_envs": 32, "total_episodes": 20_000, **_RL}),
+    "gpu_rl": Preset(
+        "the levers of cpu_rl on the mjx env at GPU scale: 4096 envs, batch 4096, 16 updates per "
+        "vector step.",
+        {**_GPU_SCALE, "actor_lr": 1e-3, "total_episodes": 20_000_000, **_RL, **_RANDOMIZED_HOLE}),
+}
+"""Each named preset: its description (``train.py --help``) and the settings it changes from
+``TrainConfig()``, by setting name."""
+
+# What ``python train.py`` runs without a GPU: the one place that names it, so that a better CPU
+# preset (e.g. a reward-only one) replaces it here. The budget makes that first run end, within a
+# few minutes on a CPU, with an actor that assembles, and noise-free envs report that honestly while
+# it trains (greedy_success_rate); both are flags like any other, shown in train.py's start-up line.
+DEFAULT_CPU_PRESET = "cpu_guided"
+DEFAULT_CPU_OVERRIDES: dict[str, Any] = {"total_episodes": 400, "greedy_fraction": 0.125}
+# Measured (benchmarks/LEVERS_CPU.md, "The default CPU run"): seeds 0, 1, 2.
+DEFAULT_CPU_EXPECTED = ("expected on the kinematic toy: 100% noise-free success from chunk 5-12 on, "
+                        "and 32/32 of eval.py's deterministic trials (seeds 0-2 measured)")
+
+
+def preset(name: str, **settings: Any) -> TrainConfig:
+    """The preset ``name`` (``PRESETS``) with ``settings`` (any setting of the tree, by name)
+    replacing its own."""
+    if name not in PRESETS:
+        raise ConfigError(f"preset must be one of {tuple(PRESETS)}, got {name!r}")
+    return TrainConfig().replace(**{**PRESETS[name].settings, **settings})

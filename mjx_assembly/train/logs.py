@@ -1,13 +1,11 @@
 """Host-side run logging between chunks: metrics.jsonl, optional TensorBoard, a tqdm progress bar.
 
-One ``metrics.jsonl`` row per chunk. Keys always present: ``chunk, episodes, env_steps, wall_time,
-env_steps_per_sec, mean_episode_return, cumulative_average_return, success_rate, collision_rate,
-out_of_workspace_rate, episode_length, reward/<term>..., loss/critic_global, loss/critic_local,
-loss/actor, q/mean``. With several seeds every learner value is a list with one entry per seed.
-Values with nothing to average (no episode ended in the chunk, no update yet) are ``null``; what
-went non-finite is counted instead: ``nan_action_steps`` (env steps whose action was NaN / inf, zeroed
-by the env), ``nonfinite_loss_steps`` (vector steps with a non-finite loss) and ``nonfinite_params``
-(1 if a network parameter is NaN / inf after the chunk; train.py then stops).
+One ``metrics.jsonl`` row per chunk; the keys always present are ``names.CHUNK_KEYS`` and
+``reward/<term>`` per reward term. With several seeds every learner value is a list with one entry
+per seed. Values with nothing to average (no episode ended in the chunk, no update yet) are
+``null``; what went non-finite is counted instead: ``nan_action_steps`` (env steps whose action was
+NaN / inf, zeroed by the env), ``nonfinite_loss_steps`` (vector steps with a non-finite loss) and
+``nonfinite_params`` (1 if a network parameter is NaN / inf after the chunk; train.py then stops).
 """
 
 from __future__ import annotations
@@ -18,11 +16,6 @@ import os
 from typing import Any, Iterable
 
 from tqdm import tqdm
-
-REQUIRED_KEYS = ("chunk", "episodes", "env_steps", "wall_time", "env_steps_per_sec",
-                 "mean_episode_return", "cumulative_average_return", "success_rate", "collision_rate",
-                 "out_of_workspace_rate", "episode_length", "loss/critic_global", "loss/critic_local",
-                 "loss/actor", "q/mean")
 
 
 def _mean(value: Any) -> float | None:

@@ -25,15 +25,10 @@ import numpy as np
 from mjx_assembly.agents import replay
 from mjx_assembly.agents.algorithms import Nets, layout_for_env, make_model
 from mjx_assembly.agents.types import Counters, LearnerState, Transition
-from mjx_assembly.env.assembly import make_env
 from mjx_assembly.env.expert import ExpertConfig, make_expert
+from mjx_assembly.names import EPISODE_ENDS
 from mjx_assembly.train.config import TrainConfig
 
-
-def build_env(config: TrainConfig):
-    """The env of ``config`` through the package's ``make_env``."""
-    env_cfg = config.env_config()
-    return make_env(env_cfg.task, config=env_cfg)
 
 
 # --- the chunk -------------------------------------------------------------------------------------
@@ -62,7 +57,7 @@ def _per(count: jax.Array) -> Callable[[jax.Array], jax.Array]:
 
 
 def _outcome_keys(env_metrics: dict) -> list[str]:
-    return [k for k in ("success", "collision", "out_of_workspace", "nan") if k in env_metrics]
+    return [k for k in EPISODE_ENDS if k in env_metrics]
 
 
 def _group_sums(prefix: str, finished: jax.Array, env_metrics: dict) -> dict:
@@ -97,7 +92,7 @@ def make_updates(config: TrainConfig, model, sample_fn: Callable = replay.sample
         def one(nets, inp):
             k, j = inp
             k_sample, k_update = jax.random.split(k)
-            batch = sample_fn(rb, k_sample, config.batch_size, config.gamma, config.n_step)
+            batch = sample_fn(rb, k_sample, config.batch_size, config.env.gamma, config.n_step)
             if config.reward_scale != 1.0:
                 batch = batch._replace(reward=batch.reward * config.reward_scale,
                                        local_rewards=batch.local_rewards * config.reward_scale)
@@ -121,9 +116,9 @@ def make_train(config: TrainConfig, env, sample_fn: Callable = replay.sample
     With ``config.num_seeds > 1`` both are vmapped over a leading seed axis of the learner state
     and every chunk metric gets that axis too.
     """
-    layout = layout_for_env(config.algo, env)
+    layout = layout_for_env(config.agent.algo, env)
     obs_size, action_size = int(env.obs_size), int(env.action_size)
-    model = make_model(config, layout, obs_size, action_size)
+    model = make_model(config.agent, layout, obs_size, action_size)
     num_envs = config.num_envs
     warmup = config.warmup_vector_steps
     # Static per-env roles: 1 for envs driven by the scripted expert, 0 for the learner's.
@@ -134,8 +129,11 @@ def make_train(config: TrainConfig, env, sample_fn: Callable = replay.sample
     # Env groups with their own chunk metrics (learner_*, greedy_*) beside the all-env ones.
     env_groups = {"learner": learner_env, **({"greedy": greedy_env} if config.num_greedy_envs else {})}
     noise_scale = jnp.asarray(exploration_scales(config), jnp.float32)[:, None]
+    env_config = getattr(env, "config", None)
+    if env_config is not None and env_config != config.env:
+        raise ValueError("the env was built from another EnvConfig than the run's (make_env(config.env))")
     # Envs without a config (test doubles) have no start-state curriculum.
-    curriculum = bool(getattr(getattr(env, "config", None), "start_curriculum", False))
+    curriculum = env_config is not None and env_config.start_curriculum
     if config.uses_expert:
         expert_policy = jax.vmap(make_expert(env, ExpertConfig(
             align_position=config.expert_align_position, align_angle=config.expert_align_angle)))
@@ -194,14 +192,6 @@ def make_train(config: TrainConfig, env, sample_fn: Callable = replay.sample
 
     updates = make_updates(config, model, sample_fn)
 
-    loss_keys = ("loss/critic_global", "loss/critic_local", "loss/actor", "q/mean")
-    if config.bc_weight > 0:
-        loss_keys += ("loss/bc", "bc/weight", "bc/q_filter_kept")
-    if config.action_penalty > 0:
-        loss_keys += ("loss/action_penalty",)
-    if config.saturation_penalty > 0:
-        loss_keys += ("loss/saturation_penalty",)
-
     def step(ls: LearnerState, _):
         key, k_act, k_upd = jax.random.split(ls.key, 3)
         obs = ls.env_state.obs
@@ -217,7 +207,9 @@ def make_train(config: TrainConfig, env, sample_fn: Callable = replay.sample
         nets = Nets(ls.actor, ls.global_critic, ls.local_critic)
 
         def skip(nets, rb, key, first):
-            return nets, {k: jnp.zeros(()) for k in loss_keys}
+            # Zeros shaped like what the update reports, whatever keys it has.
+            shapes = jax.eval_shape(updates, nets, rb, key, first)[1]
+            return nets, jax.tree.map(lambda s: jnp.zeros(s.shape, s.dtype), shapes)
 
         nets, losses = jax.lax.cond(learning, updates, skip, nets, rb, k_upd, ls.counters.updates)
 
@@ -238,7 +230,7 @@ def make_train(config: TrainConfig, env, sample_fn: Callable = replay.sample
                 **_level_sums(done * (1 - m["paper_start"]), m)}
                if curriculum else {}),
             **{k: jnp.mean(v) for k, v in m.items() if k.startswith("reward/")},
-            **{k: v * learning for k, v in losses.items()},
+            "losses": {k: v * learning for k, v in losses.items()},
             # What the env flags as nan_action (and zeroes), counted here for any env.
             "nan_action_steps": jnp.sum(~jnp.all(jnp.isfinite(action), axis=-1)).astype(jnp.float32),
             "nonfinite_loss_steps": learning * jnp.any(jnp.stack(
@@ -276,15 +268,14 @@ def make_train(config: TrainConfig, env, sample_fn: Callable = replay.sample
         }
         for prefix in env_groups:
             out.update(_group_rates(prefix, total))
-        for k in ("success", "collision", "out_of_workspace", "nan"):
+        for k in EPISODE_ENDS:
             if f"{k}_sum" in total:
-                name = "nan_rate" if k == "nan" else f"{k}_rate"
-                out[name] = per_episode(total[f"{k}_sum"])
+                out[f"{k}_rate"] = per_episode(total[f"{k}_sum"])
         for k, v in total.items():
             if k.startswith("reward/"):
                 out[k] = v / config.steps_per_chunk
-        for k in loss_keys:
-            out[k] = jnp.where(total["learning"] > 0, total[k] / learning_steps, jnp.nan)
+        for k, v in total["losses"].items():
+            out[k] = jnp.where(total["learning"] > 0, v / learning_steps, jnp.nan)
         # Counts rather than NaN values: a null loss in metrics.jsonl also means "no update yet".
         out["nan_action_steps"] = total["nan_action_steps"]
         out["nonfinite_loss_steps"] = total["nonfinite_loss_steps"]

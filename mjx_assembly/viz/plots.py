@@ -26,7 +26,8 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 from mjx_assembly.cli_fields import OneLineParser
-from mjx_assembly.names import PLOT_TASK_TITLES, display_name
+from mjx_assembly.names import LOSS_KEYS, PLOT_TASK_TITLES, display_name
+from mjx_assembly.train.config import run_identity
 
 FIGURES = {
     "cumulative_average_return": "Cumulative average total reward per episode (Figs 11, 14, 16)",
@@ -89,7 +90,7 @@ def load_run(path: str, label: str | None = None) -> Run:
                 config = json.load(f).get("config", {}) or {}
         except (OSError, json.JSONDecodeError, AttributeError):
             config = {}
-    algo = config.get("algo")
+    algo, task = run_identity(config)
     name = label or (display_name(algo) if algo else os.path.basename(os.path.normpath(path)))
     seeds = max(len(v) if isinstance(v, list) else 1 for v in rows[0].values())
     keys = list(dict.fromkeys(k for r in rows for k in r))
@@ -103,7 +104,7 @@ def load_run(path: str, label: str | None = None) -> Run:
             elif isinstance(v, (int, float)) and not isinstance(v, bool):
                 values[:, j] = float(v)
         metrics[key] = values
-    return Run(path=path, label=name, task=config.get("task"), metrics=metrics)
+    return Run(path=path, label=name, task=task, metrics=metrics)
 
 
 def load_runs(paths: Sequence[str], labels: Sequence[str] | None = None) -> list[Run]:
@@ -313,8 +314,7 @@ def fig_reward_terms(runs: Sequence[Run], smooth: int = 1):
 
 
 def fig_losses(runs: Sequence[Run], smooth: int = 1):
-    keys = [k for k in ("loss/critic_global", "loss/critic_local", "loss/actor", "q/mean")
-            if any(k in r.metrics for r in runs)]
+    keys = [k for k in LOSS_KEYS if any(k in r.metrics for r in runs)]
     return _task_panels(runs, keys, keys, FIGURES["losses"], smooth=smooth)
 
 

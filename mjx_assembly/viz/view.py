@@ -25,7 +25,7 @@ import numpy as np
 from mjx_assembly.cli_fields import OneLineParser
 from mjx_assembly.console import RolloutProgress
 from mjx_assembly.env.assembly import make_env
-from mjx_assembly.env.config import ConfigError
+from mjx_assembly.configs import ConfigError
 from mjx_assembly.env.scene import JOINT_NAMES
 from mjx_assembly.eval.config import EvalError, eval_env_config
 from mjx_assembly.eval.policies import load_run
@@ -109,16 +109,16 @@ def main(argv: list[str] | None = None) -> int:
         if not 0 <= args.seed_index < run.num_seeds:
             raise EvalError(f"--seed-index {args.seed_index} out of range (run has {run.num_seeds} "
                                "seed(s))")
-        base = run.train_config.env_config()
+        base = run.train_config.env
         if args.backend:
             base = base.replace(backend=args.backend)
         env_cfg = eval_env_config(base, args.experiment, task=args.task)
-        env = make_env(env_cfg.task, config=env_cfg)
+        env = make_env(env_cfg)
     except (EvalError, ConfigError) as e:
         sys.stderr.write(f"view: error: {e}\n")
         return 2
     policy = run.policy(args.seed_index)
-    title = f"{display_name(run.train_config.algo)} | {env_cfg.task} | experiment {args.experiment}"
+    title = f"{display_name(run.train_config.agent.algo)} | {env_cfg.task} | experiment {args.experiment}"
 
     if not interactive:
         why = "" if args.gif else "no display found (DISPLAY unset): "
