@@ -68,7 +68,8 @@ def check_choices(config: Any) -> None:
     """Every ``Literal[...]`` field holds one of its values."""
     for name, choices in literal_choices(type(config)).items():
         if getattr(config, name) not in choices:
-            raise ConfigError(f"{name} must be one of {choices}, got {getattr(config, name)!r}")
+            allowed = " or ".join(map(repr, choices)) if len(choices) == 2 else f"one of {choices}"
+            raise ConfigError(f"{name} must be {allowed}, got {getattr(config, name)!r}")
 
 
 def check_positive(config: Any, *names: str) -> None:

@@ -461,9 +461,6 @@ def _check_uncertainty(config: EnvConfig) -> None:
         value = getattr(config, name)
         if not 0.0 <= value <= top:
             raise ConfigError(f"{name} must lie in [0, {text}], got {value}")
-    if config.pose_error_distribution not in ("fixed", "uniform"):
-        raise ConfigError(f"pose_error_distribution must be 'fixed' or 'uniform', got "
-                          f"{config.pose_error_distribution!r}")
     for name in ("friction_range", "servo_gain_range"):
         value = getattr(config, name)
         if not 0.0 <= value < 1.0:
