@@ -1,4 +1,4 @@
-"""Data-parallel scaling (issue 5): env steps/s and updates/s on 1, 2, 4, 8 devices, sharded path.
+"""Data-parallel scaling: env steps/s and updates/s on 1, 2, 4, 8 devices, sharded path.
 
     python benchmarks/scaling.py                                   # GPU: gpu preset, 4096 envs/device
     python benchmarks/scaling.py --mode strong --envs 8192          # fixed global envs and batch

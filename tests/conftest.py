@@ -1,4 +1,31 @@
 import os
+import shutil
+import tempfile
+
+import pytest
 
 # CPU-only test suite; keep XLA from grabbing every core of a shared 2-core machine twice over.
 os.environ.setdefault("JAX_PLATFORMS", "cpu")
+
+# One persistent compilation cache for the session, in a fresh folder (a CI run starts from
+# nothing and leaves nothing behind): a program that several tests compile (one env's rollout,
+# the tiny training chunk of the train.py subprocesses, one actor structure under several seeds
+# and checkpoints) is compiled once. Set before jax is imported, which reads these variables, and
+# inherited by the train.py / eval.py subprocesses the tests start. A cache folder already set in
+# the environment (a developer's own) is used as it is and kept.
+_OWN_CACHE = "JAX_COMPILATION_CACHE_DIR" not in os.environ
+if _OWN_CACHE:
+    os.environ["JAX_COMPILATION_CACHE_DIR"] = tempfile.mkdtemp(prefix="mjx_assembly_jax_cache_")
+os.environ.setdefault("JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS", "0")
+os.environ.setdefault("JAX_PERSISTENT_CACHE_MIN_ENTRY_SIZE_BYTES", "0")
+
+
+@pytest.fixture(scope="session")
+def jax_cache() -> str:
+    """The session's persistent compilation cache (subprocesses inherit it from the environment)."""
+    return os.environ["JAX_COMPILATION_CACHE_DIR"]
+
+
+def pytest_sessionfinish(session, exitstatus):
+    if _OWN_CACHE:
+        shutil.rmtree(os.environ["JAX_COMPILATION_CACHE_DIR"], ignore_errors=True)

@@ -1,4 +1,4 @@
-"""Data-parallel training (issue 5) on CPU with 2 fake host devices.
+"""Data-parallel training on CPU with 2 fake host devices.
 
 Multi-device checks run in subprocesses with XLA_FLAGS=--xla_force_host_platform_device_count=2, so
 the flag never reaches this pytest process (whose JAX may already be initialised with 1 device) or

@@ -1,61 +1,39 @@
-"""The scripted expert solves both holes in all four experiments; a misaligned one cannot."""
+"""The scripted expert solves both holes in all four experiments; a misaligned one cannot.
+
+The rollouts are eval.py's own: one compiled MJX rollout per task serves the four experiments,
+whose hole poses are inputs, and test_evaluation's MJX check of the expert, of the same shape,
+finds this compile in the session's compilation cache."""
 
 import math
 
-import jax
-import jax.numpy as jnp
-import numpy as np
 import pytest
 
 from mjx_assembly import experiment_config, make_env
 from mjx_assembly.env.expert import ExpertConfig, make_expert
+from mjx_assembly.eval.config import EvalConfig
+from mjx_assembly.eval.rollout import compile_rollout, evaluate_policy
 
 PER_EXPERIMENT = 2
-STEPS = 110
 
 
-def _holes(env, n_per_experiment, seed=0):
-    """Hole poses from each of the four experiments' samplers (one compiled env serves them all)."""
-    poses = []
-    for e in (1, 2, 3, 4):
-        sampler = make_env(experiment_config(e, env.config), backend="kinematic")
-        keys = jax.random.split(jax.random.PRNGKey(seed + e), n_per_experiment)
-        poses.append(jax.vmap(sampler.sample_hole)(keys))
-    return jax.tree.map(lambda *x: jnp.concatenate(x), *poses)
-
-
-def rollout_first_episodes(env, policy, hole_pos, hole_quat, steps):
-    n = hole_pos.shape[0]
-
-    @jax.jit
-    def run(key):
-        state = jax.vmap(env.reset_with_hole)(jax.random.split(key, n), hole_pos, hole_quat)
-
-        def body(carry, _):
-            state, alive = carry
-            nxt = jax.vmap(env.step)(state, jax.vmap(policy)(state))
-            ended = nxt.done * alive
-            out = {k: nxt.metrics[k] * ended for k in ("success", "collision", "out_of_workspace", "nan")}
-            out["length"] = nxt.metrics["episode_length"] * ended
-            out["ended"] = ended
-            return (nxt, alive * (1 - nxt.done)), out
-
-        _, out = jax.lax.scan(body, (state, jnp.ones(n)), None, length=steps)
-        return jax.tree.map(lambda x: x.sum(0), out)
-
-    return jax.tree.map(np.asarray, run(jax.random.PRNGKey(0)))
+def _first_episodes(env, policy, experiments=(1, 2, 3, 4), trials=PER_EXPERIMENT, max_steps=None):
+    """Per experiment, the records of ``trials`` first episodes of ``policy`` on ``env`` with that
+    experiment's hole poses (drawn by a kinematic env of the same settings: no second MJX model)."""
+    config = EvalConfig(trials=trials, max_steps=max_steps)
+    compiled = compile_rollout(env, policy, config)
+    return {e: evaluate_policy(env, policy, config, compiled=compiled,
+                               hole_env=make_env(experiment_config(e, env.config), backend="kinematic"))
+            for e in experiments}
 
 
 @pytest.mark.slow
 @pytest.mark.parametrize("task", ["square", "round"])
 def test_expert_assembles_all_four_experiments(task):
     env = make_env(task=task)
-    hole_pos, hole_quat = _holes(env, PER_EXPERIMENT)
-    out = rollout_first_episodes(env, make_expert(env), hole_pos, hole_quat, STEPS)
-    assert out["ended"].min() == 1.0
-    assert out["success"].mean() >= 0.99, out
-    assert out["collision"].sum() == 0 and out["nan"].sum() == 0
-    assert out["length"].max() * env.config.control_dt < 20.0  # seconds per assembly
+    for e, records in _first_episodes(env, make_expert(env)).items():
+        assert records["success"].all(), (e, records)
+        assert not (records["collision"].any() or records["nan"].any()), (e, records)
+        assert (records["length"] * env.config.control_dt < 20.0).all(), (e, records["length"])
 
 
 @pytest.mark.slow
@@ -63,9 +41,8 @@ def test_expert_assembles_all_four_experiments(task):
                          ids=["2mm", "2deg"])
 def test_misaligned_expert_cannot_insert(bias):
     env = make_env(task="square")
-    hole_pos, hole_quat = _holes(env, 1)
-    out = rollout_first_episodes(env, make_expert(env, ExpertConfig(**bias)), hole_pos[:2], hole_quat[:2],
-                                 STEPS)
-    assert out["success"].sum() == 0
-    # It either trips the force/torque-rate test or jams and runs out of steps.
-    assert (out["collision"] + (1 - out["ended"])).min() >= 1.0, out
+    for records in _first_episodes(env, make_expert(env, ExpertConfig(**bias)), experiments=(1, 2),
+                                   trials=1, max_steps=110).values():
+        assert not records["success"].any(), records
+        # It either trips the force/torque-rate test or jams and runs out of steps.
+        assert (records["collision"] | records["timeout"]).all(), records

@@ -53,11 +53,6 @@ RESUME = ["--resume", "--no-progress", "--no-tensorboard"]
 
 # --------------------------------------------------------------------------------------- helpers
 
-@pytest.fixture(scope="module")
-def jax_cache(tmp_path_factory):
-    return str(tmp_path_factory.mktemp("jax_cache"))
-
-
 def _env(cache: str) -> dict:
     return {**os.environ, "JAX_COMPILATION_CACHE_DIR": cache,
             "JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS": "0",

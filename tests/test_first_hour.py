@@ -1,5 +1,5 @@
-"""What a new user sees (issue 17): clean output, compile and progress lines, help generated from
-TrainConfig's docstrings, a TensorBoard note, and a default CPU run that assembles."""
+"""What a new user sees: clean output, compile and progress lines, help generated from
+the config docstrings, a TensorBoard note, and a default CPU run that assembles."""
 
 from __future__ import annotations
 
@@ -168,7 +168,13 @@ def test_default_cpu_run_is_the_guided_preset_with_its_budget(capsys):
 def test_python_train_py_on_a_cpu_assembles(tmp_path):
     """`python train.py` as a new user runs it (no preset, no flags but --out): within minutes its
     noise-free actor assembles, and its last line says so; eval.py's deterministic trials agree.
-    About 2 minutes on a 2-core CPU, 1.5 more for the evaluation."""
+    About 2 minutes on a 2-core CPU, 1.5 more for the evaluation.
+
+    It is also the guard of the guided levers (``cpu_guided``: expert guidance and Cartesian
+    actions): the *deterministic* actor (observations only, no expert at test time) assembles from
+    the paper's start pose without leaving the workspace or touching a wall (the toy's rigid wall
+    test). With joint actions the same budget never entered the hole (0/32, hovering at the
+    stand-off; benchmarks/LEVERS_CPU.md), so a regression in a lever shows here."""
     out = str(tmp_path / "first")
     proc = _run(["train.py", "--out", out, "--no-progress"], timeout=900)
     assert proc.returncode == 0, proc.stderr[-3000:]
@@ -177,9 +183,10 @@ def test_python_train_py_on_a_cpu_assembles(tmp_path):
     match = re.search(r"noise-free success (\d+)% over the last", lines[-1])
     assert match and int(match[1]) >= 90, lines[-1]
     assert "expected" in lines[-1] and f"python eval.py --checkpoint {out}" in lines[-1]
-    proc = _run(["eval.py", "--checkpoint", out, "--trials", "8", "--out", str(tmp_path / "eval")])
+    proc = _run(["eval.py", "--checkpoint", out, "--trials", "32", "--out", str(tmp_path / "eval")])
     assert proc.returncode == 0, proc.stderr[-3000:]
     with open(tmp_path / "eval" / "eval.json") as f:
         summary = json.load(f)["results"][0]["summary"]
-    assert summary["success_rate"] >= 0.875, summary
+    assert summary["out_of_workspace_rate"] == 0.0 and summary["collision_rate"] == 0.0, summary
+    assert summary["success_rate"] >= 0.9, summary
 

@@ -1,5 +1,6 @@
 """Expert guidance: the behaviour-cloning term of the actor loss, its Q-filter and anneal, and the
-expert-driven envs of the training loop."""
+expert-driven envs of the training loop. That the guided preset learns to assemble is guarded by
+test_first_hour's run of ``python train.py`` (the default CPU run is that preset)."""
 
 from __future__ import annotations
 
@@ -17,9 +18,6 @@ from mjx_assembly.agents.algorithms import layout_for_env, make_model
 from mjx_assembly.agents.config import AgentConfig
 from mjx_assembly.agents.types import Batch
 from mjx_assembly.configs import ConfigError
-from mjx_assembly.eval.config import EvalConfig
-from mjx_assembly.eval.rollout import evaluate_policy, obs_policy
-from mjx_assembly.eval.statistics import summarize
 from mjx_assembly.train.config import TrainConfig, preset
 from mjx_assembly.train.trainer import exploration_scales, make_train
 
@@ -179,31 +177,3 @@ def test_exploration_noise_spread_and_greedy_envs():
     assert float(metrics["learner_episodes_this_chunk"]) == done[:, 2:].sum()
     for k in ("greedy_success_rate", "greedy_collision_rate", "greedy_mean_episode_return"):
         assert np.isfinite(float(metrics[k])), k
-
-
-@pytest.mark.slow
-def test_guided_preset_enters_the_hole_on_kinematic_toy():
-    """The guard for the guidance path: the 'cpu_guided' preset (expert guidance + Cartesian
-    actions), trained for a CPU budget, makes the *deterministic* actor (observations only, no
-    expert at test time) assemble from the paper's start pose without touching a wall (the toy's
-    rigid wall test). With joint actions the same budget never entered the hole (0/32,
-    hovering at the stand-off; benchmarks/LEVERS_CPU.md), so a regression in a lever shows here."""
-    cfg = preset("cpu_guided")
-    env = make_env(cfg.env)
-    init, run_chunk = make_train(cfg, env)
-    model = make_model(cfg.agent, layout_for_env(cfg.agent.algo, env), env.obs_size, env.action_size)
-    state, run_chunk = jax.jit(init)(jax.random.PRNGKey(0)), jax.jit(run_chunk)
-    for _ in range(GUIDED_CHUNKS):
-        state, _ = run_chunk(state)
-    records = evaluate_policy(env, obs_policy(lambda o: model.policy(state.actor.params, o)),
-                              EvalConfig(trials=32, chunk_steps=50))
-    summary = summarize(records, env.config.control_dt)
-    assert summary["out_of_workspace_rate"] == 0.0, summary
-    # Assembled: down the bore without touching its walls (0.4 mm per side). Without the preset's
-    # fine sideways units, 3 other seeds collided 20-93 mm deep at this budget; with them, those
-    # seeds and this one assemble at 60 chunks and at 120 (benchmarks/LEVERS_CPU.md).
-    assert float(np.mean(records["final_depth"])) > 0.01, summary
-    assert summary["success_rate"] >= 0.9, summary
-
-
-GUIDED_CHUNKS = 60

@@ -26,12 +26,6 @@ TINY = ["--backend", "kinematic", "--num-envs", "2", "--steps-per-chunk", "8", "
         "--no-progress", "--no-tensorboard"]
 
 
-@pytest.fixture(scope="module")
-def jax_cache(tmp_path_factory):
-    """A persistent compilation cache shared by the subprocesses: identical programs compile once."""
-    return str(tmp_path_factory.mktemp("jax_cache"))
-
-
 def _run(args, cache=None, timeout=600):
     env = dict(os.environ)
     if cache:

@@ -347,16 +347,18 @@ def _evaluate(job: dict, env, hole_env, eval_config, compiled: dict, progress: s
               pose_error=None):
     """Records of one job: a scripted policy (expert, search), or each seed of a run (pooled,
     seed-tagged), rolled out on ``env`` with hole poses from ``hole_env``'s experiment.
-    ``compiled`` caches, per seed, the policy and its compiled rollout on ``env`` for the next
-    experiment. ``progress``: the label of a compile line and progress bar. ``pose_error``:
-    per-trial pose error sizes (a robustness grid)."""
+    ``compiled`` caches the compiled rollout on ``env`` for the next experiment and, since an
+    actor's parameters are an argument of it, for the run's next seed. ``progress``: the label of
+    a compile line and progress bar. ``pose_error``: per-trial pose error sizes (a robustness
+    grid)."""
     scripted = {"expert": expert_policy, "search": search_policy}
 
     def run(seed):
-        if seed not in compiled:
-            policy = scripted[job["kind"]](env) if seed is None else job["run"].policy(seed)
-            compiled[seed] = policy, compile_rollout(env, policy, eval_config)
-        policy, rollout = compiled[seed]
+        policy = scripted[job["kind"]](env) if seed is None else job["run"].policy(seed)
+        kind = "scripted" if seed is None else "actor"
+        if kind not in compiled:
+            compiled[kind] = compile_rollout(env, policy, eval_config)
+        rollout = compiled[kind]
         label = progress if seed is None or len(job["seeds"]) == 1 else f"{progress}, seed {seed}"
         return evaluate_policy(env, policy, eval_config, hole_env=hole_env, compiled=rollout,
                                   progress=label, pose_error=pose_error), policy

@@ -19,7 +19,7 @@ from mjx_assembly.env.assembly import make_env
 from mjx_assembly.env.expert import make_expert
 from mjx_assembly.env.search import make_search
 from mjx_assembly.eval.config import EvalError
-from mjx_assembly.eval.rollout import Policy, obs_policy
+from mjx_assembly.eval.rollout import ActorPolicy, Policy
 from mjx_assembly.names import display_name
 from mjx_assembly.train.checkpoint import CheckpointError, checkpoint_steps, one_line, restore_actor
 from mjx_assembly.train.config import TrainConfig, run_identity
@@ -55,8 +55,7 @@ class LoadedRun:
         params = self.actor_params
         if self.num_seeds > 1:
             params = jax.tree.map(lambda x: x[seed_index], params)
-        params = jax.tree.map(jnp.asarray, params)
-        return obs_policy(lambda obs: self.model.policy(params, obs))
+        return ActorPolicy(self.model.policy, jax.tree.map(jnp.asarray, params))
 
 
 def run_label(config_json: dict | None, run_dir: str) -> str:

@@ -10,11 +10,14 @@ whatever the env runs afterwards, so an auto-reset episode never leaks into the 
 The policy is deterministic: a trained actor's output as is (no exploration noise), or the scripted
 expert. A policy here is ``policy(state) -> action`` on one unbatched env ``State``; the rollout
 vmaps it. ``obs_policy`` wraps a function of the observation alone (what a trained actor sees).
+An :class:`ActorPolicy` keeps its parameters apart from its function: the compiled rollout takes
+them as an argument, so one compile serves every seed of a run, and every run whose actor has the
+same structure (the persistent compilation cache recognizes the program).
 """
 
 from __future__ import annotations
 
-from typing import Any, Callable
+from typing import Any, Callable, NamedTuple
 
 import jax
 import jax.numpy as jnp
@@ -31,6 +34,24 @@ Policy = Callable[[Any], jax.Array]
 def obs_policy(fn: Callable[[jax.Array], jax.Array]) -> Policy:
     """A policy of the observation alone (``fn(obs[S]) -> action[6]``) as a state policy."""
     return lambda state: fn(state.obs)
+
+
+class ActorPolicy(NamedTuple):
+    """``apply(params, obs[S]) -> action[6]`` and the ``params`` it runs with: a state policy whose
+    parameters the rollout passes to its compiled program instead of baking them in."""
+
+    apply: Callable[[Any, jax.Array], jax.Array]
+    params: Any
+
+    def __call__(self, state) -> jax.Array:
+        return self.apply(self.params, state.obs)
+
+
+def _split(policy: Policy) -> tuple[Callable[[Any, Any], jax.Array], Any]:
+    """(``act(params, state)``, params) of any policy; a plain one has no parameters (None)."""
+    if isinstance(policy, ActorPolicy):
+        return lambda params, state: policy.apply(params, state.obs), policy.params
+    return lambda params, state: policy(state), None
 
 
 def _hole_tilt(hole_rot: jax.Array) -> jax.Array:
@@ -50,8 +71,9 @@ def reset_inputs(env, keys: jax.Array) -> tuple[jax.Array, jax.Array, jax.Array]
 
 
 def make_rollout(env, policy: Policy, max_steps: int, chunk_steps: int, record: bool = False):
-    """``(init(*reset_inputs(env, keys)) -> carry, run_chunk(carry) -> (carry, trace))``, both
-    jitted and batched over trials.
+    """``(init(*reset_inputs(env, keys)) -> carry, run_chunk(carry, params) -> (carry, trace))``,
+    both jitted and batched over trials; ``params`` are those of ``policy`` or of another policy
+    with the same function (``ActorPolicy``), None for a policy without them.
 
     ``carry = (env_states, records)``. ``records`` per trial: ``active`` (first episode still
     running), the outcome flags, ``length`` (steps of the first episode), ``return``, the sum of each
@@ -60,6 +82,7 @@ def make_rollout(env, policy: Policy, max_steps: int, chunk_steps: int, record: 
     hole pose, reward terms, force/torque rates) for videos.
     """
     terms = [f"reward/{t}" for t in REWARD_TERMS]
+    act, _ = _split(policy)
 
     def init_one(key, hole_pos, hole_quat, *pose_error):
         # An optional per-trial pose error size (robustness grids): one compile serves every size.
@@ -89,9 +112,9 @@ def make_rollout(env, policy: Policy, max_steps: int, chunk_steps: int, record: 
             rec["pose_error_deg"] = jnp.degrees(state.info["pose_error"][2])
         return state, rec
 
-    def step_one(carry):
+    def step_one(carry, params):
         state, rec = carry
-        action = policy(state)
+        action = act(params, state)
         nxt = env.step(state, action)
         m = nxt.metrics
         # A trial is live until its first episode ends; steps past the limit count for nothing.
@@ -139,10 +162,10 @@ def make_rollout(env, policy: Policy, max_steps: int, chunk_steps: int, record: 
             }
         return (nxt, new), trace
 
-    batched_step = jax.vmap(step_one)
+    batched_step = jax.vmap(step_one, in_axes=(0, None))
 
-    def run_chunk(carry):
-        return jax.lax.scan(lambda c, _: batched_step(c), carry, None, length=chunk_steps)
+    def run_chunk(carry, params):
+        return jax.lax.scan(lambda c, _: batched_step(c, params), carry, None, length=chunk_steps)
 
     return jax.jit(jax.vmap(init_one)), jax.jit(run_chunk)
 
@@ -154,19 +177,21 @@ def rollout(env, policy: Policy, keys: jax.Array, max_steps: int, chunk_steps: i
     """Run every trial's first episode; per-trial records (numpy) and, with ``record``, traces.
 
     Traces are ``[trials, steps, ...]`` arrays plus ``live[trials, steps]`` (the step belongs to
-    the trial's first episode). ``compiled`` reuses a ``make_rollout`` pair across calls; hole
+    the trial's first episode). ``compiled`` reuses a ``make_rollout`` pair across calls (made for
+    ``policy`` or for a policy of the same function, whose parameters ``policy`` replaces); hole
     poses come from ``hole_env`` (another experiment's env of the same task), else from ``env``.
     ``on_chunk(steps)`` is called after each scan of ``chunk_steps`` steps, and once more with the
     steps skipped when every trial ends early. ``pose_error`` ``[trials, 4]``: each trial's hole
     pose error size (``AssemblyEnv.reset_with_hole``), else the env's own.
     """
     init, run_chunk = compiled or make_rollout(env, policy, max_steps, chunk_steps, record)
+    params = _split(policy)[1]
     extra = () if pose_error is None else (jnp.asarray(pose_error, jnp.float32),)
     carry = init(*reset_inputs(hole_env or env, keys), *extra)
     traces = []
     steps = 0
     while steps < max_steps:
-        carry, trace = run_chunk(carry)
+        carry, trace = run_chunk(carry, params)
         steps += chunk_steps
         if record:
             traces.append(jax.device_get(trace))
