@@ -200,3 +200,54 @@ def test_top_angle_turns_the_starts_above_the_entrance_only():
     assert np.max(angle[height > 0.5 * c.curriculum_top_height]) > 0.5 * top
     with pytest.raises(ConfigError, match="curriculum_top_angle"):
         EnvConfig(curriculum_top_angle=-0.1)
+
+
+def test_rotation_unit_follows_the_orientation_error():
+    """With ``rotation_step_per_error`` the rotation unit is k times the tip's orientation error
+    from the hole axis, within [fine, max]: coarse for a shaft turned far off, fine once aligned,
+    wherever the tip is."""
+    fine_unit, k = math.radians(0.1), 0.5
+    by_error = make_env(task="square", backend="kinematic", action_space="cartesian",
+                        fine_rotation_step=fine_unit, rotation_step_per_error=k)
+    hole_pos, hole_rot = jnp.asarray(by_error.config.hole_pos), jnp.eye(3)
+    aligned = jnp.array([0.0, 0.30343, -0.27476, 0.0, 1.54214, 1.570796])  # 20 mm above, aligned
+    for degrees in (0.0, 1.0, 3.0, 10.0):
+        turn = kinematics.quaternion_to_rotation(kinematics.axis_angle_quaternion([1.0, 0.0, 0.0],
+                                                                                  math.radians(degrees)))
+        q = kinematics.inverse_kinematics(hole_pos + jnp.array([0.0, 0.0, 0.02]), hole_rot @ turn,
+                                          aligned, iterations=60)[0]
+        error = float(rewards.geometry(*kinematics.tip_pose(q), hole_pos, hole_rot,
+                                       by_error.config).orientation_error)
+        assert error == pytest.approx(math.radians(degrees), abs=1e-4)
+        unit = np.asarray(by_error.twist_per_action(q, hole_pos, hole_rot))
+        expected = min(max(k * error, fine_unit), math.radians(2.0))
+        np.testing.assert_allclose(unit[3:], [expected] * 3, rtol=1e-3, atol=1e-6)
+        np.testing.assert_allclose(unit[:3], [0.01] * 3, rtol=1e-6)   # translation untouched
+    with pytest.raises(ConfigError, match="rotation_step_per_error"):
+        EnvConfig(rotation_step_per_error=0.5)                  # no fine unit: an aligned shaft could not turn
+
+
+def test_local_shaping_splits_the_shaping_term_between_the_agents():
+    """Each agent's local reward gains its own part of the potential-based shaping (position for
+    agent 1, orientation for agent 2), and the two parts add up to the global shaping term."""
+    settings = dict(CURRICULUM_ENV, shaping_potential=10.0, shaping_orientation=2.0,
+                    shaping_target_depth=0.095)
+    plain = make_env(task="square", **settings)
+    split = make_env(task="square", **settings, local_shaping=True)
+    keys = jax.random.split(jax.random.PRNGKey(5), 16)
+    actions = jax.random.uniform(jax.random.PRNGKey(6), (16, 6), minval=-1.0, maxval=1.0)
+
+    def first_step(env):
+        def one(key, action):
+            state = env.reset_with_hole(*env.reset_inputs(key), difficulty=jnp.float32(0.6),
+                                        paper_prob=jnp.float32(0.0))
+            return env.step(state, action)
+        return jax.jit(jax.vmap(one))(keys, actions)
+
+    a, b = first_step(plain), first_step(split)
+    np.testing.assert_array_equal(np.asarray(a.reward), np.asarray(b.reward))
+    added = np.asarray(b.info["local_rewards"] - a.info["local_rewards"])
+    shaping = np.asarray(a.metrics["reward/shaping"])
+    assert np.abs(shaping).max() > 1e-3                                  # something to split
+    np.testing.assert_allclose(added.sum(axis=1), shaping, rtol=1e-4, atol=1e-5)
+    assert np.abs(added[:, 1]).max() > 1e-4                              # the rotation agent's part

@@ -444,9 +444,9 @@ class AssemblyEnv:
         ``fine_lateral_step``."""
         c = self.config
         coarse = jnp.asarray(self._twist_per_action)
-        if c.fine_lateral_step <= 0 and c.fine_rotation_step <= 0:
+        if c.fine_lateral_step <= 0 and c.fine_rotation_step <= 0 and c.rotation_step_per_error <= 0:
             return coarse
-        tip_pos, _ = kinematics.tip_pose(target)
+        tip_pos, tip_rot = kinematics.tip_pose(target)
         rel = hole_rot.T @ (tip_pos - hole_pos)
         # 0 inside the fine region, 1 beyond twice its radius or height: a ramp, not a switch.
         outside = jnp.maximum(jnp.linalg.norm(rel[:2]) / c.fine_lateral_radius,
@@ -460,7 +460,12 @@ class AssemblyEnv:
             return fine + (full - fine) * blend if fine > 0 else jnp.asarray(full, jnp.float32)
 
         lateral = scale(c.fine_lateral_step, c.max_translation_step, blend)
-        rotation = scale(c.fine_rotation_step, c.max_rotation_step, blend_rot)
+        if c.rotation_step_per_error > 0:
+            error = kinematics.rotation_angle(hole_rot.T @ tip_rot)
+            rotation = jnp.clip(c.rotation_step_per_error * error, c.fine_rotation_step,
+                                c.max_rotation_step)
+        else:
+            rotation = scale(c.fine_rotation_step, c.max_rotation_step, blend_rot)
         return jnp.concatenate([jnp.stack([lateral, lateral]), coarse[2:3], jnp.stack([rotation] * 3)])
 
     @full_float32
@@ -530,6 +535,11 @@ class AssemblyEnv:
                  for k, v in terms.items()}
         reward = sum(terms.values())
         local_rewards = jnp.stack([terms["R_1"], terms["R_2"]])
+        if c.local_shaping:
+            prev_qpos = state.data.qpos[self._qpos_adr] if c.backend == "mjx" else state.data.qpos
+            prev_geo = rewards.geometry(*kinematics.tip_pose(prev_qpos), hole_pos, hole_rot, c)
+            local_rewards = local_rewards + jnp.where(blew_up, 0.0,
+                                                      rewards.local_shaping(geo, prev_geo, c))
 
         steps = state.info["step"] + 1
         terminated = success | collision | left

@@ -98,6 +98,15 @@ class EnvConfig:
     the shaft tolerates about 0.4 mm / 100 mm ≈ 0.23° of tilt: at 2° per unit any exploratory
     rotation there collides, so a learner without demonstrations never sees an insertion."""
 
+    rotation_step_per_error: float = 0.0
+    """'cartesian' only: with > 0, the tip rotation per step at action ±1 is this times the tip's
+    current orientation error from the observed hole axis, kept within [``fine_rotation_step``,
+    ``max_rotation_step``], in place of the ramp by height; 0 (default): the ramp. The unit then
+    follows the quantity it controls rather than the zone the tip is in: a shaft turned 6° off
+    above the entrance still turns in coarse steps, an aligned one in the bore in fine ones; at 0.5
+    a saturated action towards alignment halves the error. Needs ``fine_rotation_step`` > 0 (the
+    smallest unit, so that an aligned shaft can still turn)."""
+
     fine_lateral_radius: float = 0.002
     """Lateral distance from the hole's axis, m, inside which ``fine_lateral_step`` applies."""
 
@@ -182,6 +191,12 @@ class EnvConfig:
     """Weight per rad of orientation error in the shaping potential (0: position only). Outside the
     virtual sphere no term of Eq 21-30 rewards turning the shaft towards the hole's axis, and the
     paper's start is 120° off it."""
+
+    local_shaping: bool = False
+    """Add each agent's own part of the shaping term to its local reward (DMDDPG's local critics):
+    the position part to agent 1, the orientation part to agent 2; the global reward is unchanged.
+    Without it the local rewards are R_1 and R_2 alone, zero outside the virtual sphere, so the
+    rotation agent's local critic has nothing to learn on the approach."""
 
     gamma: float = 0.99
     """Discount γ (Table 3), the task's and the learner's alike: the potential-based shaping term
@@ -375,6 +390,11 @@ class EnvConfig:
         if not 0.0 <= self.fine_lateral_step <= self.max_translation_step:
             raise ConfigError(f"fine_lateral_step must lie in [0, max_translation_step = "
                               f"{self.max_translation_step}], got {self.fine_lateral_step}")
+        if self.rotation_step_per_error < 0 or (self.rotation_step_per_error > 0
+                                                and self.fine_rotation_step <= 0):
+            raise ConfigError(f"rotation_step_per_error must be >= 0, and > 0 only with "
+                              f"fine_rotation_step > 0, got {self.rotation_step_per_error} "
+                              f"(fine_rotation_step {self.fine_rotation_step})")
         if not 0.0 <= self.fine_rotation_step <= self.max_rotation_step:
             raise ConfigError(f"fine_rotation_step must lie in [0, max_rotation_step = "
                               f"{self.max_rotation_step}], got {self.fine_rotation_step}")

@@ -136,6 +136,13 @@ def axis_angle_quaternion(axis, angle) -> jax.Array:
     return jnp.concatenate([jnp.cos(half)[None], jnp.sin(half) * axis])
 
 
+def rotation_angle(rot: jax.Array) -> jax.Array:
+    """Angle of a rotation matrix, rad, as atan2(sin, cos): arccos of the trace resolves nothing
+    below ~0.05° in float32, a fifth of the bore's tilt tolerance."""
+    skew = jnp.stack([rot[2, 1] - rot[1, 2], rot[0, 2] - rot[2, 0], rot[1, 0] - rot[0, 1]])
+    return jnp.arctan2(0.5 * jnp.linalg.norm(skew), 0.5 * (jnp.trace(rot) - 1.0))
+
+
 def rotation_error_vector(rot_current: jax.Array, rot_target: jax.Array) -> jax.Array:
     """World-frame rotation vector ω with exp([ω]) R_current = R_target (the log map)."""
     delta = rot_target @ rot_current.T

@@ -50,13 +50,9 @@ def geometry(tip_pos: jax.Array, tip_rot: jax.Array, hole_pos: jax.Array, hole_r
         error = _symmetric_orientation_error(hole_rot.T @ tip_rot, config.task)
         alignment = jnp.cos(error / 2)
     else:
-        # The angle of R_G^T R_M as atan2(sin, cos), not 2·arccos(|q_M·q_G|): the same angle, but
-        # arccos near 1 resolves nothing below ~0.05° in float32, a noise floor a fifth of the
-        # bore's tilt tolerance that the orientation shaping would pay out as reward.
-        rel_rot = hole_rot.T @ tip_rot
-        skew = jnp.stack([rel_rot[2, 1] - rel_rot[1, 2], rel_rot[0, 2] - rel_rot[2, 0],
-                          rel_rot[1, 0] - rel_rot[0, 1]])
-        error = jnp.arctan2(0.5 * jnp.linalg.norm(skew), 0.5 * (jnp.trace(rel_rot) - 1.0))
+        # The angle of R_G^T R_M, not 2·arccos(|q_M·q_G|): the same angle, but arccos near 1 has
+        # a float32 noise floor that the orientation shaping would pay out as reward.
+        error = kinematics.rotation_angle(hole_rot.T @ tip_rot)
         alignment = full_dot
     return Geometry(
         tip_in_hole=rel,
@@ -118,18 +114,30 @@ def in_virtual_space(geo: Geometry, config: EnvConfig) -> jax.Array:
     return in_sphere | in_bore
 
 
+def potential_parts(geo: Geometry, config: EnvConfig) -> tuple[jax.Array, jax.Array]:
+    """The position and orientation parts of :func:`potential`."""
+    if config.shaping_target_depth == 0.0:
+        phi_pos = -geo.distance / config.virtual_space_radius
+    else:
+        goal = jnp.array([0.0, 0.0, -config.shaping_target_depth], geo.tip_in_hole.dtype)
+        phi_pos = -jnp.linalg.norm(geo.tip_in_hole - goal) / config.virtual_space_radius
+    phi_rot = -config.shaping_orientation * geo.orientation_error
+    return phi_pos, phi_rot
+
+
 def potential(geo: Geometry, config: EnvConfig) -> jax.Array:
     """Φ(s) = −|P_M − P_target| / VS − w_β Δβ for potential-based shaping, P_target the entrance
     P_G or, with ``shaping_target_depth``, the point that far down the hole axis, and w_β =
     ``shaping_orientation`` per rad of orientation error."""
-    if config.shaping_target_depth == 0.0:
-        phi = -geo.distance / config.virtual_space_radius
-    else:
-        goal = jnp.array([0.0, 0.0, -config.shaping_target_depth], geo.tip_in_hole.dtype)
-        phi = -jnp.linalg.norm(geo.tip_in_hole - goal) / config.virtual_space_radius
-    if config.shaping_orientation > 0:
-        phi = phi - config.shaping_orientation * geo.orientation_error
-    return phi
+    phi_pos, phi_rot = potential_parts(geo, config)
+    return phi_pos + phi_rot if config.shaping_orientation > 0 else phi_pos
+
+
+def local_shaping(geo: Geometry, prev_geo: Geometry, config: EnvConfig) -> jax.Array:
+    """[2]: the shaping term of :func:`reward_terms` split between the agents, position part
+    (agent 1) and orientation part (agent 2); their sum is the global term."""
+    now, before = potential_parts(geo, config), potential_parts(prev_geo, config)
+    return config.shaping_potential * (config.gamma * jnp.stack(now) - jnp.stack(before))
 
 
 def reward_terms(
