@@ -15,6 +15,7 @@ import numpy as np
 import pytest
 
 from mjx_assembly import ConfigError, EnvConfig, make_env
+from mjx_assembly.commands import eval as eval_command
 from mjx_assembly.env import compliance, kinematics, scene, uncertainty
 from mjx_assembly.env.expert import make_expert
 from mjx_assembly.env.search import make_search
@@ -75,17 +76,22 @@ def test_defaults_add_nothing_to_the_state():
 
 
 def _expert_rollout(env, steps, pose_error=None, n=3):
-    policy = jax.vmap(make_expert(env))
+    """Observations [steps + 1, n, S] and done flags [steps, n] of the expert, one scan."""
+    policy = make_expert(env)
     kw = {} if pose_error is None else {"pose_error": pose_error}
-    reset = jax.jit(jax.vmap(lambda k: env.reset_with_hole(*env.reset_inputs(k), **kw)))
-    step = jax.jit(jax.vmap(env.step))
-    state = reset(jax.random.split(jax.random.PRNGKey(4), n))
-    obs, done = [state.obs], []
-    for _ in range(steps):
-        state = step(state, policy(state))
-        obs.append(state.obs)
-        done.append(state.done)
-    return np.stack(obs), np.stack(done), state
+
+    @jax.jit
+    def run(keys):
+        state = jax.vmap(lambda k: env.reset_with_hole(*env.reset_inputs(k), **kw))(keys)
+
+        def body(state, _):
+            state = jax.vmap(env.step)(state, jax.vmap(policy)(state))
+            return state, (state.obs, state.done)
+        obs, done = jax.lax.scan(body, state, None, length=steps)[1]
+        return jnp.concatenate([state.obs[None], obs]), done
+
+    obs, done = jax.device_get(run(jax.random.split(jax.random.PRNGKey(4), n)))
+    return np.asarray(obs), np.asarray(done)
 
 
 def test_an_error_of_size_zero_changes_no_trajectory():
@@ -93,8 +99,8 @@ def test_an_error_of_size_zero_changes_no_trajectory():
     base = dict(backend="kinematic", hole_pos_range=(0.1, 0.1), hole_tilt=math.radians(45), max_episode_steps=120)
     plain = make_env(task="square", **base)
     uncertain = make_env(task="square", hole_lateral_error=0.002, hole_tilt_error=0.02, **base)
-    obs_a, done_a, _ = _expert_rollout(plain, 100)
-    obs_b, done_b, state = _expert_rollout(uncertain, 100, pose_error=jnp.zeros(4))
+    obs_a, done_a = _expert_rollout(plain, 100)
+    obs_b, done_b = _expert_rollout(uncertain, 100, pose_error=jnp.zeros(4))
     np.testing.assert_allclose(obs_a, obs_b, atol=2e-6)
     np.testing.assert_array_equal(done_a, done_b)
     assert done_a.any(axis=0).all()
@@ -127,16 +133,23 @@ def test_the_physical_hole_moves_and_the_observation_keeps_the_nominal_pose():
 
 
 def _first_outcomes(env, steps, n=4):
-    policy = jax.vmap(make_expert(env))
-    state = jax.jit(jax.vmap(env.reset))(jax.random.split(jax.random.PRNGKey(2), n))
-    step = jax.jit(jax.vmap(env.step))
-    outcome = [None] * n
-    for _ in range(steps):
-        state = step(state, policy(state))
-        for i in range(n):
-            if outcome[i] is None and float(state.done[i]):
-                m = {k: float(v[i]) for k, v in state.metrics.items()}
-                outcome[i] = "success" if m["success"] else "collision" if m["collision"] else "other"
+    """How each of ``n`` expert episodes first ended (None: it did not end in ``steps``)."""
+    policy = make_expert(env)
+
+    @jax.jit
+    def run(keys):
+        def body(state, _):
+            state = jax.vmap(env.step)(state, jax.vmap(policy)(state))
+            return state, (state.done, state.metrics["success"], state.metrics["collision"])
+        return jax.lax.scan(body, jax.vmap(env.reset)(keys), None, length=steps)[1]
+
+    done, success, collision = jax.device_get(run(jax.random.split(jax.random.PRNGKey(2), n)))
+    outcome = []
+    for i in range(n):
+        ends = np.flatnonzero(done[:, i])
+        t = ends[0] if len(ends) else None
+        outcome.append(None if t is None else "success" if success[t, i] else
+                       "collision" if collision[t, i] else "other")
     return outcome
 
 
@@ -286,15 +299,21 @@ def test_eval_cli_pose_error_and_robustness(tmp_path):
     assert result["summary"]["collision_rate"] == 1.0 and result["pose_error_mm"] == 1.0
     assert result["env_config"]["hole_lateral_error"] == pytest.approx(0.001)
 
+
+def test_eval_cli_refuses_bad_pose_error_options_in_one_line(tmp_path, capsys):
+    """eval.py's own main, in this process: exit 2 and one line naming the option."""
     for args, message in ((["--pose-error-mm", "-1"], "--pose-error-mm must be"),
                           (["--robustness-mm", "1"], "--robustness-mm needs --robustness"),
                           (["--robustness", "--pose-error-deg", "1"], "leave out --pose-error-mm"),
                           (["--robustness", "--robustness-deg", "a"], "comma-separated numbers"),
                           (["--env", "nonsense"], "--env expects FIELD=VALUE"),
                           (["--env", "hole_chamfer=0.5", "--backend", "kinematic"], "hole_chamfer must lie in")):
-        proc = _eval("--policy", "expert", "--trials", "1", "--out", str(tmp_path / "bad"), *args, check=False)
-        assert proc.returncode == 2 and len(proc.stderr.strip().splitlines()) == 1, proc.stderr
-        assert message in proc.stderr, proc.stderr
+        with pytest.raises(SystemExit) as exit_:
+            raise SystemExit(eval_command.main(["--policy", "expert", "--trials", "1", "--out",
+                                                str(tmp_path / "bad"), *args]))
+        err = capsys.readouterr().err.strip()
+        assert exit_.value.code == 2 and len(err.splitlines()) == 1, err
+        assert message in err and "Traceback" not in err, err
 
 
 @pytest.mark.slow

@@ -536,8 +536,8 @@ class AssemblyEnv:
         reward = sum(terms.values())
         local_rewards = jnp.stack([terms["R_1"], terms["R_2"]])
         if c.local_shaping:
-            prev_qpos = state.data.qpos[self._qpos_adr] if c.backend == "mjx" else state.data.qpos
-            prev_geo = rewards.geometry(*kinematics.tip_pose(prev_qpos), hole_pos, hole_rot, c)
+            prev_geo = rewards.geometry(*kinematics.tip_pose(self.joint_angles(state)), hole_pos,
+                                        hole_rot, c)
             local_rewards = local_rewards + jnp.where(blew_up, 0.0,
                                                       rewards.local_shaping(geo, prev_geo, c))
 
