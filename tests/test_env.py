@@ -148,7 +148,8 @@ def test_mjx_step_matches_c_mujoco_in_contact(mjx_env):
     # float32 and MJX's own box-box contact points: joint angles agree to 5e-5 rad, the tip to 20 µm.
     np.testing.assert_allclose(np.asarray(dx.qpos), data.qpos, atol=5e-5)
     tip = model.site("shaft_tip").id
-    assert np.linalg.norm(np.asarray(mjx.forward(mx, dx).site_xpos[tip]) - data.site_xpos[tip]) < 2e-5
+    # Jitted: MJX op by op takes ~45 s on a CPU for this one call.
+    assert np.linalg.norm(np.asarray(jax.jit(mjx.kinematics)(mx, dx).site_xpos[tip]) - data.site_xpos[tip]) < 2e-5
     np.testing.assert_allclose(np.asarray(dx.qvel), data.qvel, atol=5e-3)
     force_c, force_x = data.sensordata[:3], np.asarray(dx.sensordata[:3])
     assert np.linalg.norm(force_c) > 5.0  # really in contact
