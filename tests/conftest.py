@@ -29,3 +29,17 @@ def jax_cache() -> str:
 def pytest_sessionfinish(session, exitstatus):
     if _OWN_CACHE:
         shutil.rmtree(os.environ["JAX_COMPILATION_CACHE_DIR"], ignore_errors=True)
+
+
+# The longest files first (about 2-6 CPU minutes each, mostly MJX compiles and train.py runs), the
+# short ones after them: the two workers take whole files in this order, and the short ones then
+# fill the gaps instead of one long file running alone at the end. Within a file the order stays
+# as written.
+_LONG_FILES = ("test_evaluation.py", "test_train_cli.py", "test_uncertainty.py", "test_faults.py",
+               "test_distributed.py", "test_env.py", "test_first_hour.py", "test_expert.py",
+               "test_training.py", "test_curriculum.py")
+
+
+def pytest_collection_modifyitems(session, config, items):
+    rank = {name: i for i, name in enumerate(_LONG_FILES)}
+    items.sort(key=lambda item: rank.get(item.path.name, len(_LONG_FILES)))

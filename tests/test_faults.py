@@ -332,19 +332,30 @@ def test_abandoned_tensorstore_reads_log_nothing_and_other_futures_still_do(capl
     quiet_closed_loop_callbacks()
     loop = asyncio.new_event_loop()
 
-    def abandon(message: str) -> None:
-        fut = loop.create_future()
-        fut.set_exception(ValueError(message))
-        del fut
+    def abandon(message: str, as_task: bool) -> None:
+        if as_task:  # orbax's read coroutines: a finished Task whose exception nobody retrieved
+            async def read():
+                raise ValueError(message)
+            job = loop.create_task(read())
+            loop.run_until_complete(asyncio.sleep(0.01))
+        else:
+            job = loop.create_future()
+            job.set_exception(ValueError(message))
+        del job
         gc.collect()
 
+    damaged = 'DATA_LOSS: Error reading "x/.zarray" [tensorstore_spec=\'{"driver":"zarr"}\']'
     try:
         with caplog.at_level("ERROR", logger="asyncio"):
-            abandon('DATA_LOSS: Error reading "x/.zarray" [tensorstore_spec=\'{"driver":"zarr"}\']')
-            assert not [r for r in caplog.records if r.name == "asyncio"]
-            abandon("a bug of ours")
-            reports = [r for r in caplog.records if r.name == "asyncio"]
-            assert len(reports) == 1 and "never retrieved" in reports[0].getMessage()
+            for as_task in (False, True):
+                abandon(damaged, as_task)
+                assert not [r for r in caplog.records if r.name == "asyncio"], as_task
+            for as_task in (False, True):
+                abandon("a bug of ours", as_task)
+            reports = [r.getMessage() for r in caplog.records if r.name == "asyncio"]
+            assert len(reports) == 2, reports
+            assert reports[0].startswith("Future exception was never retrieved"), reports
+            assert reports[1].startswith("Task exception was never retrieved"), reports
     finally:
         loop.close()
 

@@ -225,9 +225,10 @@ def quiet_closed_loop_callbacks() -> None:
 
 
 def _drop_abandoned_tensorstore_reads(record: logging.LogRecord) -> bool:
-    """A logging filter: False for asyncio's report of a TensorStore read nobody awaited."""
-    if not record.getMessage().startswith("Future exception was never retrieved"):
-        return True
+    """A logging filter: False for asyncio's report of a TensorStore read that nobody awaited
+    ("Future exception was never retrieved", "Task exception was never retrieved" for orbax's
+    read coroutines, or a failed callback): the error carries a TensorStore spec; the restore that
+    abandoned the read has already failed with one line of its own."""
     value = record.exc_info[1] if record.exc_info else None
     return not (value is not None and "tensorstore_spec" in str(value))
 
