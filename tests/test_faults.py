@@ -506,13 +506,14 @@ def test_kill_9_at_random_points_of_the_saves(base, jax_cache, tmp_path):
             assert resumed_from == newest and written - resumed_from <= 2, (written, newest, stdout)
         written, newest = len(_rows(run)), max(_steps(run))
         assert written > before
-    last = written
-    proc = _train(["--out", run, "--max-chunks", str(last + 1), *RESUME], jax_cache)
+    clean = _rows(base)
+    final = max(written + 1, len(clean))  # three quick kills may leave fewer rows than the clean run
+    proc = _train(["--out", run, "--max-chunks", str(final), *RESUME], jax_cache)
     assert proc.returncode == 0, proc.stderr[-3000:]
     assert f"from chunk {newest}" in proc.stdout
     rows = _rows(run)
-    assert [r["chunk"] for r in rows] == list(range(1, last + 2))
-    assert rows[:6] == _rows(base)
+    assert [r["chunk"] for r in rows] == list(range(1, final + 1))
+    assert rows[:len(clean)] == clean
 
 
 # ------------------------------------------------------------------------- divergence, NaN
