@@ -227,6 +227,54 @@ def test_rotation_unit_follows_the_orientation_error():
         EnvConfig(rotation_step_per_error=0.5)                  # no fine unit: an aligned shaft could not turn
 
 
+def test_lateral_unit_follows_the_distance_from_the_axis():
+    """With ``lateral_step_per_error`` the sideways unit is k times the tip's distance from the hole
+    axis, within [fine, max], at any height; the axial and rotation units stay as they were."""
+    fine_unit, k = 0.0002, 0.5
+    by_error = make_env(task="square", backend="kinematic", action_space="cartesian",
+                        fine_lateral_step=fine_unit, lateral_step_per_error=k)
+    hole_pos, hole_rot = jnp.asarray(by_error.config.hole_pos), jnp.eye(3)
+    aligned = jnp.array([0.0, 0.30343, -0.27476, 0.0, 1.54214, 1.570796])  # 20 mm above, aligned
+    for offset, height in ((0.0, 0.02), (0.001, 0.02), (0.006, -0.03), (0.05, 0.1)):
+        q = kinematics.inverse_kinematics(hole_pos + jnp.array([0.0, offset, height]), hole_rot,
+                                          aligned, iterations=60)[0]
+        lateral = float(rewards.geometry(*kinematics.tip_pose(q), hole_pos, hole_rot,
+                                         by_error.config).lateral)
+        assert lateral == pytest.approx(offset, abs=1e-6)
+        unit = np.asarray(by_error.twist_per_action(q, hole_pos, hole_rot))
+        expected = min(max(k * lateral, fine_unit), 0.01)
+        np.testing.assert_allclose(unit[:2], [expected] * 2, rtol=1e-3, atol=1e-7)
+        np.testing.assert_allclose(unit[2:], [0.01] + [math.radians(2.0)] * 3, rtol=1e-6)
+    with pytest.raises(ConfigError, match="lateral_step_per_error"):
+        EnvConfig(lateral_step_per_error=0.5)                   # no fine unit: a tip on the axis could not move
+
+
+def test_log_scale_shaping_pays_every_halving_alike():
+    """With ``shaping_lateral_scale`` / ``shaping_angle_scale`` the potential falls by the log of
+    the distance from the axis and of the orientation error: halving 100 mm pays as halving 2 mm
+    (to within the scale), and the axial part stays the straight height over VS."""
+    d0, a0 = 0.0002, math.radians(0.1)
+    config = EnvConfig(shaping_target_depth=0.095, shaping_orientation=1.0,
+                       shaping_lateral_scale=d0, shaping_angle_scale=a0)
+    hole = jnp.zeros(3)
+
+    def parts(lateral, height, degrees):
+        rot = kinematics.quaternion_to_rotation(
+            kinematics.axis_angle_quaternion([1.0, 0.0, 0.0], math.radians(degrees)))
+        geo = rewards.geometry(jnp.array([lateral, 0.0, height]), rot, hole, jnp.eye(3), config)
+        return [float(p) for p in rewards.potential_parts(geo, config)]
+
+    pos, rot = parts(0.001, 0.02, 1.0)
+    assert pos == pytest.approx(-math.log1p(0.001 / d0) - 0.115 / config.virtual_space_radius, rel=1e-5)
+    assert rot == pytest.approx(-math.log1p(1.0 / 0.1), rel=1e-4)
+    far = parts(0.05, 0.0, 40.0)[0] - parts(0.1, 0.0, 40.0)[0]
+    near = parts(0.001, 0.0, 40.0)[0] - parts(0.002, 0.0, 40.0)[0]
+    assert far == pytest.approx(math.log(2), rel=0.01) and near == pytest.approx(math.log(2), rel=0.15)
+    assert parts(0.0, 0.0, 40.0)[1] - parts(0.0, 0.0, 80.0)[1] == pytest.approx(math.log(2), rel=0.01)
+    with pytest.raises(ConfigError, match="shaping_angle_scale"):
+        EnvConfig(shaping_angle_scale=a0)                       # no orientation term to scale
+
+
 def test_local_shaping_splits_the_shaping_term_between_the_agents():
     """Each agent's local reward gains its own part of the potential-based shaping (position for
     agent 1, orientation for agent 2), and the two parts add up to the global shaping term."""

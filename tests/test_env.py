@@ -91,6 +91,21 @@ def test_observation_extras():
     np.testing.assert_allclose(state.obs[env.obs_layout["tip_in_hole_fine"]],
                                np.tanh(np.array([0.0, 0.1, 0.34]) / 0.005), atol=1e-5)
     assert set(env.obs_layout["rotation_error"]) <= set(o2)
+    assert not set(env.obs_layout["rotation_error"]) & set(o1)
+
+
+def test_shared_relative_pose_reaches_both_agents_and_changes_nothing_else():
+    split = make_env(backend="kinematic", obs_relative_pose=True)
+    shared = make_env(backend="kinematic", obs_relative_pose=True, obs_shared_relative_pose=True)
+    relative = np.concatenate([shared.obs_layout[k] for k in
+                               ("tip_in_hole", "tip_in_hole_fine", "rotation_error", "rotation_error_fine")])
+    for own, wide in zip(split.agent_obs_indices, shared.agent_obs_indices):
+        assert set(relative) <= set(wide)
+        assert set(wide) == set(own) | set(relative)
+    key = jax.random.PRNGKey(3)
+    np.testing.assert_array_equal(split.reset(key).obs, shared.reset(key).obs)
+    with pytest.raises(ConfigError, match="needs obs_relative_pose"):
+        EnvConfig(obs_shared_relative_pose=True)
 
 
 def test_nan_action_is_clipped_and_counted(kin_env):

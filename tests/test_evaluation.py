@@ -281,8 +281,21 @@ SHIPPED = ("dmddpg_square", "dmddpg_round", "dmddpg_square_3seeds", "dmddpg_roun
            "dmddpg_square_gpu_mjx")
 
 
-@pytest.mark.parametrize("backend", ["kinematic", pytest.param("mjx", marks=pytest.mark.slow)])
-@pytest.mark.parametrize("name", SHIPPED)
+# Each MJX evaluation compiles its own rollout (about half a CPU minute), so MJX checks one actor
+# per hole and per training backend; every shipped actor still runs on the toy above, which shares
+# the observation layout and the action mapping with MJX.
+MJX_SHIPPED = ("dmddpg_round", "dmddpg_square_gpu_mjx")
+MJX_RANDOMIZED = ("dmddpg_round_gpu_randomized", "dmddpg_square_gpu_mjx_randomized")
+
+
+def _on_backends(cases: list[tuple], on_mjx: tuple[str, ...]) -> list:
+    """Each case (its first entry the folder) on the toy, and on MJX (slow) where named."""
+    return [param for case in cases for param in
+            [(*case, "kinematic")]
+            + ([pytest.param(*case, "mjx", marks=pytest.mark.slow)] if case[0] in on_mjx else [])]
+
+
+@pytest.mark.parametrize("name,backend", _on_backends([(n,) for n in SHIPPED], MJX_SHIPPED))
 def test_shipped_policies_still_assemble(name, backend, tmp_path):
     """The actors in checkpoints/ must keep working with this version of the env (observation
     layout, action mapping, physics): each assembled its hole on MJX when it was shipped."""
@@ -325,8 +338,7 @@ Sec 5.3 on the toy and 8/8 on MJX when shipped; the three H100 runs (two on the 
 256/256 in each on MJX."""
 
 
-@pytest.mark.parametrize("backend", ["kinematic", pytest.param("mjx", marks=pytest.mark.slow)])
-@pytest.mark.parametrize("name,seed_index", RANDOMIZED)
+@pytest.mark.parametrize("name,seed_index,backend", _on_backends(list(RANDOMIZED), MJX_RANDOMIZED))
 def test_shipped_randomized_policy_generalizes(name, seed_index, backend, tmp_path):
     """Table 6: the randomized-pose actors keep assembling in all four experiments."""
     out = tmp_path / "eval"

@@ -146,8 +146,9 @@ class AssemblyEnv:
         if self.config.obs_joint_angles:
             fields.append(("joint_angles", 6, -1))  # shared by both agents
         if self.config.obs_relative_pose:
-            fields += [("tip_in_hole", 3, 0), ("tip_in_hole_fine", 3, 0),
-                       ("rotation_error", 3, 1), ("rotation_error_fine", 3, 1)]
+            pos, rot = (-1, -1) if self.config.obs_shared_relative_pose else (0, 1)
+            fields += [("tip_in_hole", 3, pos), ("tip_in_hole_fine", 3, pos),
+                       ("rotation_error", 3, rot), ("rotation_error_fine", 3, rot)]
         if self.config.obs_wrench:
             fields.append(("wrench", 6, -1))
         if self.config.obs_wrench_rate:
@@ -444,7 +445,7 @@ class AssemblyEnv:
         ``fine_lateral_step``."""
         c = self.config
         coarse = jnp.asarray(self._twist_per_action)
-        if c.fine_lateral_step <= 0 and c.fine_rotation_step <= 0 and c.rotation_step_per_error <= 0:
+        if c.fine_lateral_step <= 0 and c.fine_rotation_step <= 0:
             return coarse
         tip_pos, tip_rot = kinematics.tip_pose(target)
         rel = hole_rot.T @ (tip_pos - hole_pos)
@@ -459,7 +460,11 @@ class AssemblyEnv:
         def scale(fine, full, blend):
             return fine + (full - fine) * blend if fine > 0 else jnp.asarray(full, jnp.float32)
 
-        lateral = scale(c.fine_lateral_step, c.max_translation_step, blend)
+        if c.lateral_step_per_error > 0:
+            lateral = jnp.clip(c.lateral_step_per_error * jnp.linalg.norm(rel[:2]),
+                               c.fine_lateral_step, c.max_translation_step)
+        else:
+            lateral = scale(c.fine_lateral_step, c.max_translation_step, blend)
         if c.rotation_step_per_error > 0:
             error = kinematics.rotation_angle(hole_rot.T @ tip_rot)
             rotation = jnp.clip(c.rotation_step_per_error * error, c.fine_rotation_step,

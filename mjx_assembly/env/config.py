@@ -107,6 +107,15 @@ class EnvConfig:
     a saturated action towards alignment halves the error. Needs ``fine_rotation_step`` > 0 (the
     smallest unit, so that an aligned shaft can still turn)."""
 
+    lateral_step_per_error: float = 0.0
+    """'cartesian' only: with > 0, the lateral tip translation per step at action ±1 is this times
+    the tip's current distance from the observed hole axis, kept within [``fine_lateral_step``,
+    ``max_translation_step``], in place of the zone of ``fine_lateral_radius`` /
+    ``fine_lateral_height``; 0 (default): the zone. As with ``rotation_step_per_error``, a saturated
+    action towards the axis at 0.5 halves the distance, at 100 mm as at 1 mm, and an actor's
+    constant bias moves a tip on the axis by a fraction of ``fine_lateral_step`` only. Needs
+    ``fine_lateral_step`` > 0."""
+
     fine_lateral_radius: float = 0.002
     """Lateral distance from the hole's axis, m, inside which ``fine_lateral_step`` applies."""
 
@@ -121,6 +130,11 @@ class EnvConfig:
     """Append the tip pose relative to the hole (not in the paper): agent 1 gets the tip position in
     the hole frame, in m and as tanh(x / ``obs_fine_position``); agent 2 the rotation error vector
     in the hole frame, in rad and as tanh(ω / ``obs_fine_angle``). The fine copies resolve the sub-millimetre scale of the task."""
+
+    obs_shared_relative_pose: bool = False
+    """With ``obs_relative_pose``: both agents get the whole relative pose (position and rotation
+    error). The paper's split (Eq 17-18) leaves the position agent blind to the orientation, so it
+    cannot learn to hold its descent until the shaft is aligned."""
 
     obs_fine_position: float = 0.005
     """Scale of the fine position copy, tanh(x / scale), m (with ``obs_relative_pose``)."""
@@ -191,6 +205,18 @@ class EnvConfig:
     """Weight per rad of orientation error in the shaping potential (0: position only). Outside the
     virtual sphere no term of Eq 21-30 rewards turning the shaft towards the hole's axis, and the
     paper's start is 120° off it."""
+
+    shaping_lateral_scale: float = 0.0
+    """With > 0 the position part of the shaping potential is −log(1 + L / scale) − |z − z_t| / VS
+    (L the tip's distance from the hole axis, z − z_t its height above the shaping target, hole
+    frame) in place of the straight distance over VS, m: every halving of L pays alike, at 100 mm as
+    at 0.2 mm, where the straight distance pays 0.4 mm of the bore's clearance as 1% of VS. 0
+    (default): the straight distance."""
+
+    shaping_angle_scale: float = 0.0
+    """With > 0 the orientation part of the shaping potential is −w_β log(1 + Δβ / scale), rad, in
+    place of −w_β Δβ: every halving of the error pays alike, down to the bore's 0.23° of tilt.
+    0 (default): linear. Needs ``shaping_orientation`` > 0."""
 
     local_shaping: bool = False
     """Add each agent's own part of the shaping term to its local reward (DMDDPG's local critics):
@@ -390,11 +416,18 @@ class EnvConfig:
         if not 0.0 <= self.fine_lateral_step <= self.max_translation_step:
             raise ConfigError(f"fine_lateral_step must lie in [0, max_translation_step = "
                               f"{self.max_translation_step}], got {self.fine_lateral_step}")
+        if self.obs_shared_relative_pose and not self.obs_relative_pose:
+            raise ConfigError("obs_shared_relative_pose needs obs_relative_pose")
         if self.rotation_step_per_error < 0 or (self.rotation_step_per_error > 0
                                                 and self.fine_rotation_step <= 0):
             raise ConfigError(f"rotation_step_per_error must be >= 0, and > 0 only with "
                               f"fine_rotation_step > 0, got {self.rotation_step_per_error} "
                               f"(fine_rotation_step {self.fine_rotation_step})")
+        if self.lateral_step_per_error < 0 or (self.lateral_step_per_error > 0
+                                               and self.fine_lateral_step <= 0):
+            raise ConfigError(f"lateral_step_per_error must be >= 0, and > 0 only with "
+                              f"fine_lateral_step > 0, got {self.lateral_step_per_error} "
+                              f"(fine_lateral_step {self.fine_lateral_step})")
         if not 0.0 <= self.fine_rotation_step <= self.max_rotation_step:
             raise ConfigError(f"fine_rotation_step must lie in [0, max_rotation_step = "
                               f"{self.max_rotation_step}], got {self.fine_rotation_step}")
@@ -415,7 +448,8 @@ class EnvConfig:
             raise ConfigError("hole_pos needs (x, y, z) and hole_pos_range needs (dx, dy)")
         check_non_negative(self, "hole_pos_range", "start_noise", "hole_tilt_range", "hole_yaw_range",
                            "shaping_potential", "shaping_orientation", "step_reward_weight",
-                           "curriculum_lateral_slope", "curriculum_joint_noise", "curriculum_top_angle")
+                           "curriculum_lateral_slope", "curriculum_joint_noise", "curriculum_top_angle",
+                           "shaping_lateral_scale", "shaping_angle_scale")
         if not 0.0 < self.curriculum_axis_share < 1.0:
             raise ConfigError(f"curriculum_axis_share must lie in (0, 1), got {self.curriculum_axis_share}")
         if not 0.0 <= self.curriculum_paper_prob <= 1.0:
@@ -423,6 +457,8 @@ class EnvConfig:
         if not 0.0 < self.curriculum_bore_margin < self.success_depth:
             raise ConfigError(f"curriculum_bore_margin must lie in (0, success_depth), got "
                               f"{self.curriculum_bore_margin}")
+        if self.shaping_angle_scale > 0 and self.shaping_orientation <= 0:
+            raise ConfigError("shaping_angle_scale needs shaping_orientation > 0")
         if not 0.0 <= self.shaping_target_depth <= self.hole_depth:
             raise ConfigError(f"shaping_target_depth must lie in [0, hole_depth], got {self.shaping_target_depth}")
         if abs(self.hole_tilt) > math.radians(60):

@@ -116,19 +116,27 @@ def in_virtual_space(geo: Geometry, config: EnvConfig) -> jax.Array:
 
 def potential_parts(geo: Geometry, config: EnvConfig) -> tuple[jax.Array, jax.Array]:
     """The position and orientation parts of :func:`potential`."""
-    if config.shaping_target_depth == 0.0:
-        phi_pos = -geo.distance / config.virtual_space_radius
+    vs = config.virtual_space_radius
+    if config.shaping_lateral_scale > 0:
+        axial = jnp.abs(geo.vertical + config.shaping_target_depth)
+        phi_pos = -jnp.log1p(geo.lateral / config.shaping_lateral_scale) - axial / vs
+    elif config.shaping_target_depth == 0.0:
+        phi_pos = -geo.distance / vs
     else:
         goal = jnp.array([0.0, 0.0, -config.shaping_target_depth], geo.tip_in_hole.dtype)
-        phi_pos = -jnp.linalg.norm(geo.tip_in_hole - goal) / config.virtual_space_radius
-    phi_rot = -config.shaping_orientation * geo.orientation_error
+        phi_pos = -jnp.linalg.norm(geo.tip_in_hole - goal) / vs
+    error = geo.orientation_error
+    if config.shaping_angle_scale > 0:
+        error = jnp.log1p(error / config.shaping_angle_scale)
+    phi_rot = -config.shaping_orientation * error
     return phi_pos, phi_rot
 
 
 def potential(geo: Geometry, config: EnvConfig) -> jax.Array:
     """Φ(s) = −|P_M − P_target| / VS − w_β Δβ for potential-based shaping, P_target the entrance
     P_G or, with ``shaping_target_depth``, the point that far down the hole axis, and w_β =
-    ``shaping_orientation`` per rad of orientation error."""
+    ``shaping_orientation`` per rad of orientation error; ``shaping_lateral_scale`` and
+    ``shaping_angle_scale`` make the distance from the axis and Δβ pay on a log scale."""
     phi_pos, phi_rot = potential_parts(geo, config)
     return phi_pos + phi_rot if config.shaping_orientation > 0 else phi_pos
 
