@@ -183,6 +183,22 @@ def test_actor_logits_are_the_actor_before_its_tanh():
     np.testing.assert_allclose(np.tanh(actor_logits(params, obs)), actor.apply(params, obs), atol=1e-6)
 
 
+def test_frontier_share_draws_that_share_at_the_current_level():
+    """With ``curriculum_frontier_share`` that share of the starts lies in [d − width, d], the rest
+    over [0, d]; the start levels it logs are the ones it drew."""
+    env_f = make_env(task="square", **CURRICULUM_ENV, curriculum_frontier_share=0.5,
+                     curriculum_frontier_width=0.1)
+    one = lambda key: env_f.reset_with_hole(*env_f.reset_inputs(key), difficulty=jnp.float32(0.6),
+                                             paper_prob=jnp.float32(0.0))
+    s = jax.jit(jax.vmap(one))(jax.random.split(jax.random.PRNGKey(4), 512))
+    level = np.asarray(s.info["start_level"])[~np.asarray(s.info["paper_start"], bool)]
+    assert level.max() <= 0.6 + 1e-6
+    at_frontier = np.mean(level >= 0.5)
+    assert at_frontier == pytest.approx(0.5 + 0.5 / 6, abs=0.07)   # the frontier draws + U(0, d)'s own
+    with pytest.raises(ConfigError, match="curriculum_frontier_share"):
+        EnvConfig(curriculum_frontier_share=1.5)
+
+
 def test_top_angle_turns_the_starts_above_the_entrance_only():
     top = math.radians(10.0)
     env_t = make_env(task="square", **CURRICULUM_ENV, curriculum_top_angle=top)

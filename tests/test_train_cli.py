@@ -171,6 +171,10 @@ def test_env_flag_adds_to_the_preset_env_settings():
                                      "--env", "obs_joint_angles=False", "--out", "/tmp/unused"])
     assert config.env.obs_relative_pose is True and config.env.obs_joint_angles is False
     assert config.env.shaping_potential == 1.0   # kept from the preset
+    # A field valid only with the preset's own settings (obs_relative_pose in cpu_guided).
+    _, config, _, _ = train.resolve(["--preset", "cpu_guided", "--env", "obs_shared_relative_pose=true",
+                                     "--out", "/tmp/unused"])
+    assert config.env.obs_shared_relative_pose is True
 
 
 def test_a_setting_given_twice_is_refused(capsys):

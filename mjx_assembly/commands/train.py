@@ -175,8 +175,10 @@ def resolve(argv: list[str] | None = None):
             parser.error(_name_flag(str(e), sources))
         return args, config, stored.get("preset", "?"), args.out
 
-    try:  # validate against the paper preset first, so errors come before any device probing
-        preset("paper", **given)
+    # Validate before any device probing: against the named preset, whose own settings a flag may
+    # need (--preset cpu_rl --env obs_shared_relative_pose=true), else against the paper's.
+    try:
+        preset(args.preset or "paper", **given)
     except (ConfigError, TypeError) as e:  # TypeError: a value of the wrong type reached a check
         parser.error(_name_flag(str(e), sources))
     name = args.preset

@@ -304,7 +304,13 @@ class AssemblyEnv:
         episode; u is 1 for a paper start."""
         c = self.config
         k_u, k_paper, k_dir, k_lat, k_noise = jax.random.split(key, 5)
-        u = jax.random.uniform(k_u) * jnp.clip(difficulty, 0.0, 1.0)
+        d = jnp.clip(difficulty, 0.0, 1.0)
+        u = jax.random.uniform(k_u) * d
+        if c.curriculum_frontier_share > 0:
+            # fold_in: without a frontier the key stream stays as it was.
+            k_front, k_at = jax.random.split(jax.random.fold_in(key, 9))
+            at_frontier = jnp.maximum(d - c.curriculum_frontier_width * jax.random.uniform(k_at), 0.0)
+            u = jnp.where(jax.random.uniform(k_front) < c.curriculum_frontier_share, at_frontier, u)
         share = c.curriculum_axis_share
         bottom = -(c.success_depth - c.curriculum_bore_margin)
         height = bottom + jnp.clip(u / share, 0.0, 1.0) * (c.curriculum_top_height - bottom)

@@ -392,6 +392,14 @@ class EnvConfig:
     curriculum_paper_prob: float = 0.2
     """Share of episodes that start at ``start_qpos`` whatever the difficulty."""
 
+    curriculum_frontier_share: float = 0.0
+    """Share of the curriculum's starts drawn from u ~ U(d − ``curriculum_frontier_width``, d)
+    instead of U(0, d); 0 (default): none. Drawn over [0, d] alone, the level being learnt gets
+    ever fewer episodes as d grows, while the solved levels carry the success rate that promotes."""
+
+    curriculum_frontier_width: float = 0.1
+    """Width in u of the frontier that ``curriculum_frontier_share`` draws from."""
+
     def __post_init__(self) -> None:
         check_numbers(self)
         check_bools(self)
@@ -452,6 +460,9 @@ class EnvConfig:
                            "shaping_lateral_scale", "shaping_angle_scale")
         if not 0.0 < self.curriculum_axis_share < 1.0:
             raise ConfigError(f"curriculum_axis_share must lie in (0, 1), got {self.curriculum_axis_share}")
+        if not (0.0 <= self.curriculum_frontier_share <= 1.0 and 0.0 < self.curriculum_frontier_width <= 1.0):
+            raise ConfigError(f"curriculum_frontier_share must lie in [0, 1] and curriculum_frontier_width "
+                              f"in (0, 1], got {self.curriculum_frontier_share}, {self.curriculum_frontier_width}")
         if not 0.0 <= self.curriculum_paper_prob <= 1.0:
             raise ConfigError(f"curriculum_paper_prob must lie in [0, 1], got {self.curriculum_paper_prob}")
         if not 0.0 < self.curriculum_bore_margin < self.success_depth:

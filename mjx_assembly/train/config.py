@@ -346,14 +346,22 @@ _GUIDED = dict(expert_fraction=0.25, expert_noise=0.0, bc_weight=100.0, bc_q_nor
 
 # The levers of the reward-only presets. No expert: expert_fraction and bc_weight stay 0, so no
 # expert action is computed, stored or learnt from, and starts come from geometry and inverse
-# kinematics (the env's start_curriculum).
+# kinematics (the env's start_curriculum). The settings after start_curriculum make the task the
+# same at every scale (benchmarks/LEVERS_CPU.md, session 10): action units that follow the error they correct, shaping
+# that pays each halving of the error alike, and both agents seeing the whole relative pose (the
+# position agent must know the alignment to hold its descent); without them no start blended
+# towards the paper's pose was ever solved. The paper's start (θ = 0) is a wrist singularity: with
+# the default damping a sideways or yaw step there spins joints 4 and 6 against each other at the
+# joint-step limit and moves the tip 2 mm instead of 10; damping 0.01 keeps the tip moving.
 _RL = dict(twin_critics=True, target_noise=0.2, policy_delay=2, exploration_noise=0.1,
            exploration_noise_min=0.01, greedy_fraction=0.0625, n_step=3, max_episode_steps=300,
            reward_scale=0.01, action_penalty=0.1, shaping_potential=10.0, shaping_orientation=1.0,
            shaping_target_depth=0.095, obs_joint_angles=True, obs_relative_pose=True,
            success_value_bonus=True, insertion_reward="increasing", action_space="cartesian",
            fine_lateral_step=0.0002, fine_rotation_step=0.0017453, obs_fine_position=0.001,
-           obs_fine_angle=0.0087266, start_curriculum=True)
+           obs_fine_angle=0.0087266, start_curriculum=True,
+           rotation_step_per_error=0.5, lateral_step_per_error=0.5, obs_shared_relative_pose=True,
+           shaping_lateral_scale=0.0002, shaping_angle_scale=0.0017453, cartesian_damping=0.01)
 
 # The hole pose drawn per episode as the randomized guided runs were trained (experiment 4's
 # position ±0.1 m, tilt uniform in [-7.5°, 47.5°]): one policy for all four experiments of Sec 5.3.
@@ -384,8 +392,9 @@ PRESETS: dict[str, Preset] = {
     "cpu_rl": Preset(
         "reward only, no scripted expert anywhere: kinematic toy, a start-state curriculum from "
         "inside the bore out to the paper's start pose (inverse kinematics, difficulty raised "
-        "with the success rate), Cartesian actions, hole-frame pose observed, shaping towards the "
-        "assembled pose, success value bonus, TD3 tricks; CPU-sized.",
+        "with the success rate), Cartesian actions whose units follow the error, hole-frame pose "
+        "observed by both agents, log-scale shaping towards the assembled pose, success value "
+        "bonus, TD3 tricks; CPU-sized.",
         {**_CPU_SMALL, "num_envs": 32, "total_episodes": 20_000, **_RL}),
     "gpu_rl": Preset(
         "the levers of cpu_rl on the mjx env at GPU scale: 4096 envs, batch 4096, 16 updates per "

@@ -1,0 +1,57 @@
+"""Evaluate every saved checkpoint of a run from the paper's start: does success hold once reached?
+
+    python benchmarks/checkpoint_sweep.py runs/rl_s0 --trials 32 --start-noise 0.01
+
+One row per checkpoint step: success / collision / time-out of ``--trials`` noise-free trials at
+the paper's test conditions (eval.py's, experiment ``--experiment``), and, with ``--start-noise``,
+the same with that much uniform joint noise (rad) on the start pose, since from the exact paper
+pose and a fixed hole every trial is one and the same trajectory. One compiled rollout serves every
+step (the actor parameters are an argument of the compiled program).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+
+import numpy as np
+
+from mjx_assembly.env.assembly import make_env
+from mjx_assembly.eval.config import EvalConfig, eval_env_config
+from mjx_assembly.eval.policies import load_run
+from mjx_assembly.eval.rollout import compile_rollout, evaluate_policy
+from mjx_assembly.train.checkpoint import checkpoint_steps
+
+
+def rates(records: dict) -> dict:
+    return {k: round(float(np.mean(records[k])), 3) for k in ("success", "collision", "timeout")}
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("run_dir")
+    p.add_argument("--trials", type=int, default=32)
+    p.add_argument("--experiment", type=int, default=1)
+    p.add_argument("--backend", default="kinematic", choices=("kinematic", "mjx"))
+    p.add_argument("--start-noise", type=float, default=0.0)
+    p.add_argument("--every", type=int, default=1, help="evaluate every N-th saved step")
+    args = p.parse_args()
+
+    steps = checkpoint_steps(f"{args.run_dir}/checkpoints")[::-1][::args.every][::-1]
+    run = load_run(args.run_dir, steps[-1])
+    base = eval_env_config(run.train_config.env, args.experiment).replace(backend=args.backend)
+    envs = {"paper": make_env(base)}
+    if args.start_noise > 0:
+        envs["noisy"] = make_env(base.replace(start_noise=args.start_noise))
+    config = EvalConfig(trials=args.trials)
+    compiled = {name: compile_rollout(env, run.policy(), config) for name, env in envs.items()}
+    for step in steps:
+        policy = load_run(args.run_dir, step).policy()
+        row = {"step": step}
+        for name, env in envs.items():
+            row[name] = rates(evaluate_policy(env, policy, config, compiled=compiled[name]))
+        print(json.dumps(row), flush=True)
+
+
+if __name__ == "__main__":
+    main()
