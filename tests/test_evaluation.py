@@ -278,7 +278,7 @@ def test_eval_env_config_follows_the_experiments():
 
 
 SHIPPED = ("dmddpg_square", "dmddpg_round", "dmddpg_square_3seeds", "dmddpg_round_3seeds",
-           "dmddpg_square_gpu_mjx")
+           "dmddpg_square_gpu_mjx", "dmddpg_square_rl_cpu")
 
 
 # Each MJX evaluation compiles its own rollout (about half a CPU minute), so MJX checks one actor
