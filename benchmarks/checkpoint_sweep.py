@@ -38,16 +38,17 @@ def main() -> None:
     args = p.parse_args()
 
     steps = checkpoint_steps(f"{args.run_dir}/checkpoints")[::-1][::args.every][::-1]
-    run = load_run(args.run_dir, steps[-1])
-    base = eval_env_config(run.train_config.env, args.experiment).replace(backend=args.backend)
+    runs = (load_run(args.run_dir, step) for step in steps)
+    first = next(runs)
+    base = eval_env_config(first.train_config.env, args.experiment).replace(backend=args.backend)
     envs = {"paper": make_env(base)}
     if args.start_noise > 0:
         envs["noisy"] = make_env(base.replace(start_noise=args.start_noise))
     config = EvalConfig(trials=args.trials)
-    compiled = {name: compile_rollout(env, run.policy(), config) for name, env in envs.items()}
-    for step in steps:
-        policy = load_run(args.run_dir, step).policy()
-        row = {"step": step}
+    compiled = {name: compile_rollout(env, first.policy(), config) for name, env in envs.items()}
+    for run in (first, *runs):
+        policy = run.policy()
+        row = {"step": run.step}
         for name, env in envs.items():
             row[name] = rates(evaluate_policy(env, policy, config, compiled=compiled[name]))
         print(json.dumps(row), flush=True)

@@ -455,9 +455,9 @@ class AssemblyEnv:
             return coarse
         tip_pos, tip_rot = kinematics.tip_pose(target)
         rel = hole_rot.T @ (tip_pos - hole_pos)
+        off_axis = jnp.linalg.norm(rel[:2])
         # 0 inside the fine region, 1 beyond twice its radius or height: a ramp, not a switch.
-        outside = jnp.maximum(jnp.linalg.norm(rel[:2]) / c.fine_lateral_radius,
-                              rel[2] / c.fine_lateral_height)
+        outside = jnp.maximum(off_axis / c.fine_lateral_radius, rel[2] / c.fine_lateral_height)
         blend = jnp.clip(outside - 1.0, 0.0, 1.0)
         # Rotation is fine only by height: the bore bounds the tilt, not the approach, and a tip
         # that reaches the axis still turned far off it must keep full-size rotations to align.
@@ -467,8 +467,8 @@ class AssemblyEnv:
             return fine + (full - fine) * blend if fine > 0 else jnp.asarray(full, jnp.float32)
 
         if c.lateral_step_per_error > 0:
-            lateral = jnp.clip(c.lateral_step_per_error * jnp.linalg.norm(rel[:2]),
-                               c.fine_lateral_step, c.max_translation_step)
+            lateral = jnp.clip(c.lateral_step_per_error * off_axis, c.fine_lateral_step,
+                               c.max_translation_step)
         else:
             lateral = scale(c.fine_lateral_step, c.max_translation_step, blend)
         if c.rotation_step_per_error > 0:

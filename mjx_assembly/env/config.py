@@ -426,16 +426,13 @@ class EnvConfig:
                               f"{self.max_translation_step}], got {self.fine_lateral_step}")
         if self.obs_shared_relative_pose and not self.obs_relative_pose:
             raise ConfigError("obs_shared_relative_pose needs obs_relative_pose")
-        if self.rotation_step_per_error < 0 or (self.rotation_step_per_error > 0
-                                                and self.fine_rotation_step <= 0):
-            raise ConfigError(f"rotation_step_per_error must be >= 0, and > 0 only with "
-                              f"fine_rotation_step > 0, got {self.rotation_step_per_error} "
-                              f"(fine_rotation_step {self.fine_rotation_step})")
-        if self.lateral_step_per_error < 0 or (self.lateral_step_per_error > 0
-                                               and self.fine_lateral_step <= 0):
-            raise ConfigError(f"lateral_step_per_error must be >= 0, and > 0 only with "
-                              f"fine_lateral_step > 0, got {self.lateral_step_per_error} "
-                              f"(fine_lateral_step {self.fine_lateral_step})")
+        # A unit that follows the error shrinks to its fine floor, so it needs one.
+        for per_error, fine in (("rotation_step_per_error", "fine_rotation_step"),
+                                ("lateral_step_per_error", "fine_lateral_step")):
+            k, floor = getattr(self, per_error), getattr(self, fine)
+            if k < 0 or (k > 0 and floor <= 0):
+                raise ConfigError(f"{per_error} must be >= 0, and > 0 only with {fine} > 0, "
+                                  f"got {k} ({fine} {floor})")
         if not 0.0 <= self.fine_rotation_step <= self.max_rotation_step:
             raise ConfigError(f"fine_rotation_step must lie in [0, max_rotation_step = "
                               f"{self.max_rotation_step}], got {self.fine_rotation_step}")

@@ -347,10 +347,10 @@ _GUIDED = dict(expert_fraction=0.25, expert_noise=0.0, bc_weight=100.0, bc_q_nor
 # The levers of the reward-only presets. No expert: expert_fraction and bc_weight stay 0, so no
 # expert action is computed, stored or learnt from, and starts come from geometry and inverse
 # kinematics (the env's start_curriculum). The settings after start_curriculum make the task the
-# same at every scale (benchmarks/LEVERS_CPU.md, session 10): action units that follow the error they correct, shaping
-# that pays each halving of the error alike, and both agents seeing the whole relative pose (the
-# position agent must know the alignment to hold its descent); without them no start blended
-# towards the paper's pose was ever solved. The paper's start (θ = 0) is a wrist singularity: with
+# same at every scale (benchmarks/LEVERS_CPU.md, session 10): action units that follow the error
+# they correct, shaping that pays each halving of the error alike, and both agents seeing the
+# whole relative pose (the position agent must know the alignment to hold its descent); without
+# them no start blended towards the paper's pose was ever solved. The paper's start (θ = 0) is a wrist singularity: with
 # the default damping a sideways or yaw step there spins joints 4 and 6 against each other at the
 # joint-step limit and moves the tip 2 mm instead of 10; damping 0.01 keeps the tip moving.
 _RL = dict(twin_critics=True, target_noise=0.2, policy_delay=2, exploration_noise=0.1,
