@@ -3,7 +3,8 @@
 #   bash benchmarks/gpu_rl.sh sweep   VARIANT...   # variants of gpu_rl on the toy, side by side
 #   bash benchmarks/gpu_rl.sh learn              # train.py --preset gpu_rl, export, eval on MJX
 # SECONDS_EACH, CHUNKS, BACKEND, TASK, SEEDS, LEARN_SECONDS, TRIALS, EXTRA, VARIANT come from the
-# environment.
+# environment; MEM_TOTAL (default 0.9) is the share of GPU memory the sweep's processes split, so that
+# a learn stage can run beside a sweep with XLA_PYTHON_CLIENT_MEM_FRACTION set to the rest.
 set -u
 OUT=${OUT:-/tmp/out}; mkdir -p "$OUT"
 export PYTHONUNBUFFERED=1 JAX_COMPILATION_CACHE_DIR=$PWD/.jaxcache JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS=1
@@ -12,7 +13,7 @@ case "$stage" in
   sweep)
     # One process per variant on the one GPU: the toy's small kernels leave it mostly idle, so
     # side by side costs each variant little. Each process takes a slice of the GPU memory.
-    n=$#; frac=$(python -c "print(round(0.9 / $n, 3))")
+    n=$#; frac=$(python -c "print(round(${MEM_TOTAL:-0.9} / $n, 3))")
     i=0
     for v in "$@"; do
       XLA_PYTHON_CLIENT_MEM_FRACTION=$frac timeout $(( ${SECONDS_EACH:-120} + 240 )) \
@@ -40,11 +41,16 @@ case "$stage" in
       ${EXTRA:-} > "$OUT/learn_$task.log" 2>&1
     echo "learn rc=$?"; grep -v "^Failed to import" "$OUT/learn_$task.log" | tail -n 4
     python -m mjx_assembly.eval.export "$run" "$OUT/rl_${task}_policy"
+    mkdir -p "$OUT/learn_run"; cp "$run/config.json" "$run/metrics.jsonl" "$OUT/learn_run/"
+    # The seeds' evals side by side: each compiles its own MJX rollout, mostly on the host's CPUs.
     for s in $(seq 0 $(( ${SEEDS:-3} - 1 ))); do
-      timeout 300 python eval.py --checkpoint "$OUT/rl_${task}_policy" --seed-index $s --backend mjx \
-        --experiment all --trials ${TRIALS:-256} --out "$OUT/rl_${task}_policy/eval_mjx_s$s" \
-        > "$OUT/eval_${task}_s$s.log" 2>&1
-      echo "eval seed $s rc=$?"; grep -v "^Failed to import" "$OUT/eval_${task}_s$s.log" | tail -n 12
+      XLA_PYTHON_CLIENT_MEM_FRACTION=${EVAL_MEM_FRACTION:-0.25} timeout 300 python eval.py \
+        --checkpoint "$OUT/rl_${task}_policy" --seed-index $s --backend mjx --experiment all \
+        --trials ${TRIALS:-256} --out "$OUT/rl_${task}_policy/eval_mjx_s$s" > "$OUT/eval_${task}_s$s.log" 2>&1 &
+    done
+    wait
+    for s in $(seq 0 $(( ${SEEDS:-3} - 1 ))); do
+      echo "eval seed $s"; grep -v "^Failed to import" "$OUT/eval_${task}_s$s.log" | tail -n 12
     done
     (cd "$OUT" && tar czf "rl_${task}.tgz" "rl_${task}_policy" && rm -rf "rl_${task}_policy")
     ;;

@@ -31,13 +31,14 @@ def pytest_sessionfinish(session, exitstatus):
         shutil.rmtree(os.environ["JAX_COMPILATION_CACHE_DIR"], ignore_errors=True)
 
 
-# The longest files first (about 2-6 CPU minutes each, mostly MJX compiles and train.py runs), the
-# short ones after them: the two workers take whole files in this order, and the short ones then
-# fill the gaps instead of one long file running alone at the end. Within a file the order stays
-# as written.
-_LONG_FILES = ("test_evaluation.py", "test_train_cli.py", "test_uncertainty.py", "test_faults.py",
-               "test_distributed.py", "test_env.py", "test_first_hour.py", "test_expert.py",
-               "test_training.py", "test_curriculum.py")
+# The files that take over half a minute, longest first (30 s to 5.5 min each by `--durations=0` on
+# the 2-core machine, mostly MJX compiles and train.py runs), the short ones after them: the two
+# workers take whole files in this order, and the short ones then fill the gaps instead of one long
+# file running alone at the end. Within a file the order stays as written.
+_LONG_FILES = ("test_evaluation.py", "test_faults.py", "test_train_cli.py", "test_expert.py",
+               "test_uncertainty.py", "test_first_hour.py", "test_curriculum.py", "test_distributed.py",
+               "test_training.py", "test_env.py", "test_guidance.py", "test_algorithms.py",
+               "test_learning.py", "test_view.py")
 
 
 def pytest_collection_modifyitems(session, config, items):

@@ -80,15 +80,6 @@ def test_step_limit_is_a_timeout():
     assert (records["length"] == 10).all()  # chunks overshoot the limit; steps past it don't count
 
 
-@pytest.mark.slow
-def test_expert_success_rate_reproduced_mjx():
-    """One tiny check on the contact-physics backend (2 trials; ~110 s on a 2-core CPU, mostly
-    the MJX compile and ~90 contact steps)."""
-    _, records, s = _expert_eval(1, backend="mjx", trials=2)
-    assert s["success_rate"] == 1.0 and s["collision_rate"] == 0.0
-    assert 6.0 <= s["time_per_assembly_s"] <= 9.5
-
-
 # ----------------------------------------------------------------------------- tables and files
 
 def _fake_records(n, successes, length=80, outcome="collision"):

@@ -1,8 +1,7 @@
 """The scripted expert solves both holes in all four experiments; a misaligned one cannot.
 
 The rollouts are eval.py's own: one compiled MJX rollout per task serves the four experiments,
-whose hole poses are inputs, and test_evaluation's MJX check of the expert, of the same shape,
-finds this compile in the session's compilation cache."""
+whose hole poses are inputs."""
 
 import math
 
@@ -12,6 +11,7 @@ from mjx_assembly import experiment_config, make_env
 from mjx_assembly.env.expert import ExpertConfig, make_expert
 from mjx_assembly.eval.config import EvalConfig
 from mjx_assembly.eval.rollout import compile_rollout, evaluate_policy
+from mjx_assembly.eval.statistics import summarize
 
 PER_EXPERIMENT = 2
 
@@ -34,6 +34,8 @@ def test_expert_assembles_all_four_experiments(task):
         assert records["success"].all(), (e, records)
         assert not (records["collision"].any() or records["nan"].any()), (e, records)
         assert (records["length"] * env.config.control_dt < 20.0).all(), (e, records["length"])
+        if e == 1 and task == "square":  # the kinematic eval's 64-93 steps hold on contact physics
+            assert 6.0 <= summarize(records, env.config.control_dt)["time_per_assembly_s"] <= 9.5
 
 
 @pytest.mark.slow

@@ -352,10 +352,15 @@ _GUIDED = dict(expert_fraction=0.25, expert_noise=0.0, bc_weight=100.0, bc_q_nor
 # whole relative pose (the position agent must know the alignment to hold its descent); without
 # them no start blended towards the paper's pose was ever solved. The paper's start (θ = 0) is a wrist singularity: with
 # the default damping a sideways or yaw step there spins joints 4 and 6 against each other at the
-# joint-step limit and moves the tip 2 mm instead of 10; damping 0.01 keeps the tip moving.
+# joint-step limit and moves the tip 2 mm instead of 10; damping 0.01 keeps the tip moving. Past
+# the paper's pose the actor settled into hovering above the entrance with tiny actions; r_vc = 300
+# and a penalty on saturated logits only (in place of one on every action) raised the success of
+# the episodes from the paper's start over the last 60 of 240 chunks from 8% to 47% (five seeds'
+# mean; LEVERS_CPU.md, session 11).
 _RL = dict(twin_critics=True, target_noise=0.2, policy_delay=2, exploration_noise=0.1,
            exploration_noise_min=0.01, greedy_fraction=0.0625, n_step=3, max_episode_steps=300,
-           reward_scale=0.01, action_penalty=0.1, shaping_potential=10.0, shaping_orientation=1.0,
+           reward_scale=0.01, success_reward=300.0, action_penalty=0.0, saturation_penalty=1.0,
+           shaping_potential=10.0, shaping_orientation=1.0,
            shaping_target_depth=0.095, obs_joint_angles=True, obs_relative_pose=True,
            success_value_bonus=True, insertion_reward="increasing", action_space="cartesian",
            fine_lateral_step=0.0002, fine_rotation_step=0.0017453, obs_fine_position=0.001,
@@ -393,8 +398,8 @@ PRESETS: dict[str, Preset] = {
         "reward only, no scripted expert anywhere: kinematic toy, a start-state curriculum from "
         "inside the bore out to the paper's start pose (inverse kinematics, difficulty raised "
         "with the success rate), Cartesian actions whose units follow the error, hole-frame pose "
-        "observed by both agents, log-scale shaping towards the assembled pose, success value "
-        "bonus, TD3 tricks; CPU-sized.",
+        "observed by both agents, log-scale shaping towards the assembled pose, r_vc 300 with the "
+        "success value bonus, a penalty on saturated actor logits, TD3 tricks; CPU-sized.",
         {**_CPU_SMALL, "num_envs": 32, "total_episodes": 20_000, **_RL}),
     "gpu_rl": Preset(
         "the levers of cpu_rl on the mjx env at GPU scale: 4096 envs, batch 4096, 16 updates per "

@@ -1,0 +1,40 @@
+"""``python train.py --preset cpu_rl`` learns from its reward alone, at the size of a CI run.
+
+Ten chunks reach only the curriculum's first rung (starts on the hole axis, in the bore or at the
+entrance), so this guards the update, not the assembly from the paper's start
+(benchmarks/LEVERS_CPU.md measures that over 240 chunks). Measured on the 2-core CPU with this
+command: seeds 0-2 succeeded in 58% / 59% / 53% of the episodes of chunks 2-10, and every seed
+raised the difficulty by chunk 2; the same run with ``--actor-lr 1e-9`` (an update that does not
+move the actor) succeeded in none of them after the random warm-up chunk and never raised it.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+
+
+@pytest.mark.slow
+def test_cpu_rl_learns_the_first_rung_from_reward_alone(tmp_path):
+    out = str(tmp_path / "rl")
+    proc = subprocess.run([sys.executable, os.path.join(ROOT, "train.py"), "--preset", "cpu_rl",
+                           "--max-chunks", "10", "--out", out, "--no-progress", "--no-tensorboard"],
+                          cwd=ROOT, capture_output=True, text=True, timeout=900)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    with open(os.path.join(out, "config.json")) as f:
+        config = json.load(f)["config"]
+    assert config["expert_fraction"] == 0 and config["agent"]["bc_weight"] == 0
+    with open(os.path.join(out, "metrics.jsonl")) as f:
+        rows = [json.loads(line) for line in f]
+    assert [r["chunk"] for r in rows] == list(range(1, 11))
+    # Chunk 1 is the random warm-up (12-19% success in the bore); the rest are the learner's.
+    learnt = [r["success_rate"] for r in rows[1:] if r["success_rate"] is not None]
+    assert len(learnt) >= 5 and np.mean(learnt) >= 0.35, learnt
+    assert max(r["curriculum_difficulty"] for r in rows) >= 0.05
