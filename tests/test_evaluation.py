@@ -273,9 +273,10 @@ SHIPPED = ("dmddpg_square", "dmddpg_round", "dmddpg_square_3seeds", "dmddpg_roun
 
 
 # Each MJX evaluation compiles its own rollout (about half a CPU minute), so MJX checks one actor
-# per hole and per training backend; every shipped actor still runs on the toy above, which shares
-# the observation layout and the action mapping with MJX.
-MJX_SHIPPED = ("dmddpg_round", "dmddpg_square_gpu_mjx")
+# per hole and per training backend (the round toy-trained one is the randomized actor below);
+# every shipped actor still runs on the toy above, which shares the observation layout and the
+# action mapping with MJX.
+MJX_SHIPPED = ("dmddpg_square_gpu_mjx",)
 MJX_RANDOMIZED = ("dmddpg_round_gpu_randomized", "dmddpg_square_gpu_mjx_randomized")
 
 
