@@ -12,21 +12,18 @@ from __future__ import annotations
 
 import json
 import os
-import subprocess
-import sys
 
 import numpy as np
 import pytest
 
-ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+from test_train_cli import _run
 
 
 @pytest.mark.slow
 def test_cpu_rl_learns_the_first_rung_from_reward_alone(tmp_path):
     out = str(tmp_path / "rl")
-    proc = subprocess.run([sys.executable, os.path.join(ROOT, "train.py"), "--preset", "cpu_rl",
-                           "--max-chunks", "10", "--out", out, "--no-progress", "--no-tensorboard"],
-                          cwd=ROOT, capture_output=True, text=True, timeout=900)
+    proc = _run(["--preset", "cpu_rl", "--max-chunks", "10", "--out", out, "--no-progress",
+                 "--no-tensorboard"], timeout=900)
     assert proc.returncode == 0, proc.stderr[-3000:]
     with open(os.path.join(out, "config.json")) as f:
         config = json.load(f)["config"]

@@ -350,13 +350,13 @@ _GUIDED = dict(expert_fraction=0.25, expert_noise=0.0, bc_weight=100.0, bc_q_nor
 # same at every scale (benchmarks/LEVERS_CPU.md, session 10): action units that follow the error
 # they correct, shaping that pays each halving of the error alike, and both agents seeing the
 # whole relative pose (the position agent must know the alignment to hold its descent); without
-# them no start blended towards the paper's pose was ever solved. The paper's start (θ = 0) is a wrist singularity: with
-# the default damping a sideways or yaw step there spins joints 4 and 6 against each other at the
-# joint-step limit and moves the tip 2 mm instead of 10; damping 0.01 keeps the tip moving. Past
-# the paper's pose the actor settled into hovering above the entrance with tiny actions; r_vc = 300
-# and a penalty on saturated logits only (in place of one on every action) raised the success of
-# the episodes from the paper's start over the last 60 of 240 chunks from 8% to 47% (five seeds'
-# mean; LEVERS_CPU.md, session 11).
+# them no start blended towards the paper's pose was ever solved. The paper's start (θ = 0) is a
+# wrist singularity: with the default damping a sideways or yaw step there spins joints 4 and 6
+# against each other at the joint-step limit and moves the tip 2 mm instead of 10; damping 0.01
+# keeps the tip moving. Past the paper's pose the actor settled into hovering above the entrance
+# with tiny actions; r_vc = 300 and a penalty on saturated logits only (in place of one on every
+# action) raised the success of the episodes from the paper's start over the last 60 of 240 chunks
+# from 8% to 47% (five seeds' mean; LEVERS_CPU.md, session 11).
 _RL = dict(twin_critics=True, target_noise=0.2, policy_delay=2, exploration_noise=0.1,
            exploration_noise_min=0.01, greedy_fraction=0.0625, n_step=3, max_episode_steps=300,
            reward_scale=0.01, success_reward=300.0, action_penalty=0.0, saturation_penalty=1.0,
