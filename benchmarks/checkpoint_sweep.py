@@ -7,13 +7,19 @@ the paper's test conditions (eval.py's, experiment ``--experiment``), and, with 
 the same with that much uniform joint noise (rad) on the start pose, since from the exact paper
 pose and a fixed hole every trial is one and the same trajectory. One compiled rollout serves every
 step (the actor parameters are an argument of the compiled program).
+
+With ``--window W`` each row's actor is the uniform average of the weights of the W saved steps up
+to it (rows start at the W-th step): what a slow average of the actor (``actor_average_rate``) would
+have given a run trained without one.
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 
+import jax
 import numpy as np
 
 from mjx_assembly.env.assembly import make_env
@@ -27,6 +33,14 @@ def rates(records: dict) -> dict:
     return {k: round(float(np.mean(records[k])), 3) for k in ("success", "collision", "timeout")}
 
 
+def averaged(runs: list, window: int):
+    """Each run from the ``window``-th on, its actor replaced by the mean of the last ``window``."""
+    for i in range(window - 1, len(runs)):
+        group = [r.actor_params for r in runs[i + 1 - window:i + 1]]
+        mean = jax.tree.map(lambda *x: np.mean(np.stack(x), axis=0), *group)
+        yield dataclasses.replace(runs[i], actor_params=mean)
+
+
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("run_dir")
@@ -35,10 +49,14 @@ def main() -> None:
     p.add_argument("--backend", default="kinematic", choices=("kinematic", "mjx"))
     p.add_argument("--start-noise", type=float, default=0.0)
     p.add_argument("--every", type=int, default=1, help="evaluate every N-th saved step")
+    p.add_argument("--window", type=int, default=1,
+                   help="average the actor's weights over this many saved steps (1: each step's own)")
     args = p.parse_args()
 
     steps = checkpoint_steps(f"{args.run_dir}/checkpoints")[::-1][::args.every][::-1]
     runs = (load_run(args.run_dir, step) for step in steps)
+    if args.window > 1:
+        runs = averaged(list(runs), args.window)
     first = next(runs)
     base = eval_env_config(first.train_config.env, args.experiment).replace(backend=args.backend)
     envs = {"paper": make_env(base)}

@@ -200,7 +200,29 @@ def test_exported_policy_is_small_and_loads_the_same_actor(tiny_run, tmp_path):
     size = sum(os.path.getsize(os.path.join(d, f)) for d, _, fs in os.walk(out) for f in fs)
     full = sum(os.path.getsize(os.path.join(d, f)) for d, _, fs in os.walk(run_dir) for f in fs)
     assert size < full / 2, (size, full)   # no replay buffer, env states or optimizer moments
-    assert json.load(open(os.path.join(out, "config.json")))["exported_from"]["step"] == 1
+    assert json.load(open(os.path.join(out, "config.json")))["exported_from"] == {
+        "run_dir": os.path.normpath(run_dir), "step": 1, "actor": "online"}
+
+
+def test_an_averaged_run_is_evaluated_and_exported_as_its_average(tiny_run, tmp_path):
+    """actor_average_rate > 0: eval.py and the export read the slow average, not the online actor."""
+    _, state, _ = tiny_run
+    average = jax.tree.map(lambda x: 0.5 * x + 0.01, state.actor.params)
+    config = preset("cpu", num_envs=2, replay_capacity=64, warmup_steps=2, hidden_width=16,
+                    steps_per_chunk=2, max_episode_steps=20, actor_average_rate=0.01)
+    run_dir = str(tmp_path / "averaged")
+    os.makedirs(run_dir)
+    config_json = {"preset": "cpu", "config": config.to_dict()}
+    json.dump(config_json, open(os.path.join(run_dir, "config.json"), "w"))
+    ckpt = Checkpointer(os.path.join(run_dir, "checkpoints"), every=1, keep=1)
+    ckpt.save(1, state._replace(actor_average=average), config_json, {"chunk": 1, "wall_time": 0.0}, force=True)
+    ckpt.close()
+    out = str(tmp_path / "exported")
+    export_policy(run_dir, out)
+    assert json.load(open(os.path.join(out, "config.json")))["exported_from"]["actor"] == "average"
+    for path in (run_dir, out):
+        for a, b in zip(jax.tree.leaves(load_run(path).actor_params), jax.tree.leaves(average)):
+            np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
 
 
 def test_eval_cli_on_checkpoint(tiny_run, tmp_path, capsys):

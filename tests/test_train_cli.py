@@ -88,9 +88,13 @@ def _restore(run_dir, step):
     return state, meta
 
 
+# The resume tests' run, with the slow actor average on so that a resume must carry it too.
+RESUMED = TINY + ["--algo", "maddpg", "--seed", "3", "--actor-average-rate", "0.05"]
+
+
 def test_stop_and_resume_matches_straight_run(tmp_path, jax_cache):
     straight, split = str(tmp_path / "straight"), str(tmp_path / "split")
-    common = TINY + ["--algo", "maddpg", "--seed", "3"]
+    common = RESUMED
     for args in (["--out", straight, "--max-chunks", "4"], ["--out", split, "--max-chunks", "2"]):
         proc = _run(common + args, jax_cache)
         assert proc.returncode == 0, proc.stderr[-3000:]
@@ -102,7 +106,7 @@ def test_stop_and_resume_matches_straight_run(tmp_path, jax_cache):
     a, _ = _restore(straight, 4)
     b, _ = _restore(split, 4)
     jax.tree.map(lambda x, y: np.testing.assert_array_equal(np.asarray(x), np.asarray(y)), a, b)
-    assert int(a.counters.chunks) == 4
+    assert int(a.counters.chunks) == 4 and a.actor_average is not None
 
     def rows(d):
         with open(os.path.join(d, "metrics.jsonl")) as f:
@@ -116,7 +120,7 @@ def test_stop_and_resume_matches_straight_run(tmp_path, jax_cache):
 def test_resume_after_kill_drops_rows_past_the_checkpoint(tmp_path, jax_cache):
     """A run killed after chunk 3 (checkpoint at 2) resumes from 2 without duplicate rows."""
     out = str(tmp_path / "run")
-    proc = _run(TINY + ["--algo", "maddpg", "--seed", "3", "--out", out, "--max-chunks", "2"], jax_cache)
+    proc = _run(RESUMED + ["--out", out, "--max-chunks", "2"], jax_cache)
     assert proc.returncode == 0, proc.stderr[-3000:]
     with open(os.path.join(out, "metrics.jsonl")) as f:
         last = json.loads(f.readlines()[-1])

@@ -58,6 +58,25 @@ def test_scanned_chunk_equals_steps_run_one_by_one():
     assert row["env_steps"] == 18
 
 
+def test_actor_average_follows_the_online_actor_after_each_learning_step():
+    """actor_average_rate: the slow average, stepped one vector step per chunk from a Python loop,
+    equals the average computed here from the online actor after each step; warm-up steps leave it."""
+    rate = 0.25
+    init, run1 = make_train(_tiny(steps_per_chunk=1, actor_average_rate=rate), FakeEnv())
+    state = jax.jit(init)(jax.random.PRNGKey(3))
+    expected = state.actor.params
+    jax.tree.map(np.testing.assert_array_equal, state.actor_average, expected)
+    run1 = jax.jit(run1)
+    for step in range(6):
+        state, _ = run1(state)
+        if step >= 3:  # warm-up: 9 transitions of 3 envs
+            expected = jax.tree.map(lambda a, p: a + rate * (p - a), expected, state.actor.params)
+        jax.tree.map(lambda a, b: np.testing.assert_allclose(a, b, rtol=1e-6, atol=1e-7),
+                     state.actor_average, expected)
+    assert not np.allclose(jax.tree.leaves(state.actor_average)[0], jax.tree.leaves(state.actor.params)[0])
+    assert make_train(_tiny(), FakeEnv())[0](jax.random.PRNGKey(3)).actor_average is None
+
+
 def test_num_seeds_vmaps_the_whole_learner():
     env = FakeEnv()
     config = _tiny(algo="ddpg", num_seeds=2, steps_per_chunk=4)

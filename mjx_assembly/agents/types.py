@@ -111,3 +111,6 @@ class LearnerState(NamedTuple):
     noise_state: jax.Array    # float32[E, 6] Ornstein-Uhlenbeck state (zeros for Gaussian noise)
     key: jax.Array            # uint32[2] raw PRNG key (raw so orbax saves it as a plain array)
     counters: Counters
+    # The slow average of the actor's params (TrainConfig.actor_average_rate), the actor that is
+    # evaluated; None (an empty pytree node) without one, so such runs save what they always did.
+    actor_average: Params | None = None

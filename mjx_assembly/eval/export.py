@@ -23,7 +23,8 @@ from mjx_assembly.train.checkpoint import save_actor
 
 
 def export_policy(run_dir: str, out_dir: str, step: int | None = None) -> int:
-    """Copy a train.py run's actor (online parameters only) into ``out_dir`` as a small run directory.
+    """Copy a train.py run's evaluated actor (``load_run``: the online parameters, or their slow
+    average with ``actor_average_rate > 0``) into ``out_dir`` as a small run directory.
 
     The result (``config.json``, ``metrics.jsonl``, ``checkpoints/<step>/``) loads with
     ``eval.py --checkpoint out_dir`` like the full run, but holds kilobytes instead of the learner
@@ -33,8 +34,10 @@ def export_policy(run_dir: str, out_dir: str, step: int | None = None) -> int:
     run = load_run(run_dir, step)
     os.makedirs(out_dir, exist_ok=True)
     config = read_run_config(run_dir)
+    averaged = run.train_config.actor_average_rate > 0 and "exported_from" not in config
     with open(os.path.join(out_dir, "config.json"), "w") as f:
-        json.dump({**config, "exported_from": {"run_dir": os.path.normpath(run_dir), "step": run.step}},
+        json.dump({**config, "exported_from": {"run_dir": os.path.normpath(run_dir), "step": run.step,
+                                               "actor": "average" if averaged else "online"}},
                   f, indent=1)
     metrics = os.path.join(run_dir, "metrics.jsonl")
     if os.path.exists(metrics):

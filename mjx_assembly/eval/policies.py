@@ -87,7 +87,9 @@ def load_run(run_dir: str, step: int | None = None, env=None,
              warn: Callable[[str], None] | None = None) -> LoadedRun:
     """Restore the actor of a train.py run (``run_dir/checkpoints``) for evaluation on CPU.
 
-    Only the actor's online parameters are read (``checkpoint.restore_actor``). Raises
+    Only the evaluated actor's parameters are read (``checkpoint.restore_actor``): the online ones,
+    or the slow average of a run trained with ``actor_average_rate > 0`` (an exported policy holds
+    the one it was exported with as its only actor). Raises
     :class:`EvalError` (one line) for a missing or incompatible checkpoint.
 
     The parameters are checked against the checksums saved with them and for NaN / inf. Without
@@ -118,10 +120,12 @@ def load_run(run_dir: str, step: int | None = None, env=None,
     if num_seeds > 1:
         abstract = jax.tree.map(lambda x: jax.ShapeDtypeStruct((num_seeds,) + x.shape, x.dtype),
                                 abstract)
+    averaged = train_config.actor_average_rate > 0 and "exported_from" not in data
     candidates = [step] if step is not None else sorted(steps, reverse=True)
     for i, s in enumerate(candidates):
         try:
-            params = restore_actor(ckpt_dir, s, abstract, allow_nonfinite=step is not None, warn=warn)
+            params = restore_actor(ckpt_dir, s, abstract, allow_nonfinite=step is not None, warn=warn,
+                                   average=averaged)
             step = s
             break
         except CheckpointError as e:

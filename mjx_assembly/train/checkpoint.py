@@ -31,7 +31,7 @@ from mjx_assembly.agents.types import LearnerState
 
 # Subtrees of the learner state that hold network parameters and optimizer moments: these must be
 # finite in a checkpoint worth resuming (the replay and env states may hold NaN legitimately).
-NETWORK_PREFIXES = ("actor/", "global_critic/", "local_critic/")
+NETWORK_PREFIXES = ("actor/", "actor_average/", "global_critic/", "local_critic/")
 
 
 class CheckpointError(Exception):
@@ -270,14 +270,16 @@ def checkpoint_steps(directory: str) -> list[int]:
 
 
 def restore_actor(directory: str, step: int, abstract_params: Any, allow_nonfinite: bool,
-                  warn: Callable[[str], None]) -> Any:
-    """The actor's online parameters of one step (numpy), checked against the step's checksums.
+                  warn: Callable[[str], None], average: bool = False) -> Any:
+    """The actor's parameters of one step (numpy), checked against the step's checksums: the online
+    ones (``actor/params``), or with ``average`` the slow average (``actor_average``) of a run
+    trained with ``actor_average_rate > 0``.
 
-    Only ``actor/params`` is read (a partial restore), so a GPU run's replay buffer and env states
-    never have to fit in memory, and it comes back as numpy whatever device layout it was saved
-    from. :class:`CheckpointError` if the step fails; with ``allow_nonfinite`` non-finite
-    parameters only ``warn``."""
-    item = {"actor": {"params": abstract_params}}
+    Only that part is read (a partial restore), so a GPU run's replay buffer and env states never
+    have to fit in memory, and it comes back as numpy whatever device layout it was saved from.
+    :class:`CheckpointError` if the step fails; with ``allow_nonfinite`` non-finite parameters only
+    ``warn``."""
+    item = {"actor_average": abstract_params} if average else {"actor": {"params": abstract_params}}
     restore_args = jax.tree.map(lambda _: ocp.RestoreArgs(restore_type=np.ndarray), item)
     # A policy exported before checksums existed, or one of the shipped ones, has no meta item.
     with_meta = os.path.isdir(os.path.join(directory, str(step), "meta"))
@@ -296,12 +298,12 @@ def restore_actor(directory: str, step: int, abstract_params: Any, allow_nonfini
     if not isinstance(meta, dict):
         raise CheckpointError(f"step {step}: unreadable meta record")
     try:
-        verify(step, out["state"], meta, finite_prefixes=("actor/",))
+        verify(step, out["state"], meta, finite_prefixes=("actor/", "actor_average/"))
     except CheckpointError as e:
         if not (allow_nonfinite and "non-finite" in str(e)):
             raise
         warn(f"{e}: evaluating it as asked (its non-finite actions count as nan_action)")
-    return out["state"]["actor"]["params"]
+    return out["state"]["actor_average"] if average else out["state"]["actor"]["params"]
 
 
 def save_actor(directory: str, step: int, actor_params: Any) -> None:

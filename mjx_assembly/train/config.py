@@ -101,9 +101,17 @@ class TrainConfig:
     replay_capacity: int = 1_000_000
     """Transitions the replay buffer holds (rounded up to whole vector steps)."""
 
-    # --- replay ---
-    replay_capacity: int = 1_000_000
-    """Transitions the replay buffer holds (rounded up to whole vector steps)."""
+    # --- the evaluated actor (not in the paper) ---
+    actor_average_rate: float = 0.0
+    """With a value > 0, a slow exponential average of the actor's weights, moved this far towards
+    the online actor after every learning vector step (a horizon of 1/rate vector steps), is the
+    actor that eval.py and the export read. Training does not see it: every env, the noise-free
+    ``greedy_fraction`` ones included, acts with the online actor (the envs that acted with the
+    lagging average fed the replay with its stale trajectories, and two of four seeds then stalled
+    in the bore), so ``greedy_success_rate`` follows the online actor and
+    benchmarks/checkpoint_sweep.py measures the average. The online actor of reward-only runs
+    flips between assembling and not from one checkpoint to the next; the average held once
+    reached (benchmarks/LEVERS_CPU.md, session 12). 0: the online actor (paper)."""
 
     # --- expert guidance (not in the paper; off in the paper preset) ---
     expert_fraction: float = 0.0
@@ -170,6 +178,8 @@ class TrainConfig:
             raise ConfigError(f"ou_theta must lie in [0, 1], got {self.ou_theta}")
         if not 0.0 <= self.expert_fraction <= 1.0:
             raise ConfigError(f"expert_fraction must lie in [0, 1], got {self.expert_fraction}")
+        if not 0.0 <= self.actor_average_rate <= 1.0:
+            raise ConfigError(f"actor_average_rate must lie in [0, 1], got {self.actor_average_rate}")
         if not 0.0 <= self.greedy_fraction < 1.0:
             raise ConfigError(f"greedy_fraction must lie in [0, 1), got {self.greedy_fraction}")
         if self.num_expert_envs + self.num_greedy_envs > self.num_envs:
@@ -356,7 +366,11 @@ _GUIDED = dict(expert_fraction=0.25, expert_noise=0.0, bc_weight=100.0, bc_q_nor
 # keeps the tip moving. Past the paper's pose the actor settled into hovering above the entrance
 # with tiny actions; r_vc = 300 and a penalty on saturated logits only (in place of one on every
 # action) raised the success of the episodes from the paper's start over the last 60 of 240 chunks
-# from 8% to 47% (five seeds' mean; LEVERS_CPU.md, session 11).
+# from 8% to 47% (five seeds' mean; LEVERS_CPU.md, session 11). The evaluated actor is a slow
+# average of the online one (actor_average_rate): a horizon of 2,500 vector steps (50 chunks) on the
+# CPU held where 1,250 let the last checkpoint slip in two seeds of four (LEVERS_CPU.md, session
+# 12); at GPU scale the same number of gradient updates (16 per vector step instead of 4: 1/0.0015
+# steps), unmeasured on a GPU.
 _RL = dict(twin_critics=True, target_noise=0.2, policy_delay=2, exploration_noise=0.1,
            exploration_noise_min=0.01, greedy_fraction=0.0625, n_step=3, max_episode_steps=300,
            reward_scale=0.01, success_reward=300.0, action_penalty=0.0, saturation_penalty=1.0,
@@ -399,12 +413,14 @@ PRESETS: dict[str, Preset] = {
         "inside the bore out to the paper's start pose (inverse kinematics, difficulty raised "
         "with the success rate), Cartesian actions whose units follow the error, hole-frame pose "
         "observed by both agents, log-scale shaping towards the assembled pose, r_vc 300 with the "
-        "success value bonus, a penalty on saturated actor logits, TD3 tricks; CPU-sized.",
-        {**_CPU_SMALL, "num_envs": 32, "total_episodes": 20_000, **_RL}),
+        "success value bonus, a penalty on saturated actor logits, TD3 tricks, and a slow average "
+        "of the actor's weights as the evaluated actor; CPU-sized.",
+        {**_CPU_SMALL, "num_envs": 32, "total_episodes": 20_000, **_RL, "actor_average_rate": 0.0004}),
     "gpu_rl": Preset(
         "the levers of cpu_rl on the mjx env at GPU scale: 4096 envs, batch 4096, 16 updates per "
         "vector step.",
-        {**_GPU_SCALE, "actor_lr": 1e-3, "total_episodes": 20_000_000, **_RL, **_RANDOMIZED_HOLE}),
+        {**_GPU_SCALE, "actor_lr": 1e-3, "total_episodes": 20_000_000, **_RL, **_RANDOMIZED_HOLE,
+         "actor_average_rate": 0.0015}),
 }
 """Each named preset: its description (``train.py --help``) and the settings it changes from
 ``TrainConfig()``, by setting name."""

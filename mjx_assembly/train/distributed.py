@@ -81,6 +81,7 @@ ENV_AXES: dict[str, int | None] = {
     "noise_state": 0,
     "replay": 1,
     "actor": None,
+    "actor_average": None,
     "global_critic": None,
     "local_critic": None,
     "key": None,

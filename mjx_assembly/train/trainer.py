@@ -134,6 +134,7 @@ def make_train(config: TrainConfig, env, sample_fn: Callable = replay.sample
         raise ValueError("the env was built from another EnvConfig than the run's (make_env(config.env))")
     # Envs without a config (test doubles) have no start-state curriculum.
     curriculum = env_config is not None and env_config.start_curriculum
+    averaging = config.actor_average_rate > 0
     if config.uses_expert:
         expert_policy = jax.vmap(make_expert(env, ExpertConfig(
             align_position=config.expert_align_position, align_angle=config.expert_align_angle)))
@@ -171,7 +172,8 @@ def make_train(config: TrainConfig, env, sample_fn: Callable = replay.sample
                             local_critic=nets.local_critic,
                             replay=replay.init(example, config.replay_slots), env_state=env_state,
                             noise_state=jnp.zeros((num_envs, action_size), jnp.float32),
-                            key=k_run, counters=counters)
+                            key=k_run, counters=counters,
+                            actor_average=nets.actor.params if averaging else None)
 
     def explore(ls: LearnerState, obs, key, expert_action):
         k_noise, k_rand, k_expert = jax.random.split(key, 3)
@@ -212,6 +214,10 @@ def make_train(config: TrainConfig, env, sample_fn: Callable = replay.sample
             return nets, jax.tree.map(lambda s: jnp.zeros(s.shape, s.dtype), shapes)
 
         nets, losses = jax.lax.cond(learning, updates, skip, nets, rb, k_upd, ls.counters.updates)
+        average = ls.actor_average
+        if averaging:
+            rate = config.actor_average_rate * learning.astype(jnp.float32)
+            average = jax.tree.map(lambda a, p: a + rate * (p - a), average, nets.actor.params)
 
         m = env_state.metrics
         finished = jnp.sum(done)
@@ -243,7 +249,7 @@ def make_train(config: TrainConfig, env, sample_fn: Callable = replay.sample
                             return_sum=c.return_sum + step_stats["return_sum"])
         ls = LearnerState(actor=nets.actor, global_critic=nets.global_critic,
                           local_critic=nets.local_critic, replay=rb, env_state=env_state,
-                          noise_state=noise, key=key, counters=counters)
+                          noise_state=noise, key=key, counters=counters, actor_average=average)
         return ls, step_stats
 
     def run_chunk_one(ls: LearnerState) -> tuple[LearnerState, dict]:
