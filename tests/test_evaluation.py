@@ -220,8 +220,13 @@ def test_an_averaged_run_is_evaluated_and_exported_as_its_average(tiny_run, tmp_
     out = str(tmp_path / "exported")
     export_policy(run_dir, out)
     assert json.load(open(os.path.join(out, "config.json")))["exported_from"]["actor"] == "average"
-    for path in (run_dir, out):
-        for a, b in zip(jax.tree.leaves(load_run(path).actor_params), jax.tree.leaves(average)):
+    again = str(tmp_path / "exported_again")  # an export of the export still says what it holds
+    export_policy(out, again)
+    assert json.load(open(os.path.join(again, "config.json")))["exported_from"]["actor"] == "average"
+    for path in (run_dir, out, again):
+        run = load_run(path)
+        assert run.actor == "average"
+        for a, b in zip(jax.tree.leaves(run.actor_params), jax.tree.leaves(average)):
             np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
 
 

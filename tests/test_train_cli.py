@@ -94,9 +94,8 @@ RESUMED = TINY + ["--algo", "maddpg", "--seed", "3", "--actor-average-rate", "0.
 
 def test_stop_and_resume_matches_straight_run(tmp_path, jax_cache):
     straight, split = str(tmp_path / "straight"), str(tmp_path / "split")
-    common = RESUMED
     for args in (["--out", straight, "--max-chunks", "4"], ["--out", split, "--max-chunks", "2"]):
-        proc = _run(common + args, jax_cache)
+        proc = _run(RESUMED + args, jax_cache)
         assert proc.returncode == 0, proc.stderr[-3000:]
     proc = _run(["--out", split, "--resume", "--max-chunks", "4", "--no-progress", "--no-tensorboard"],
                 jax_cache)

@@ -34,10 +34,9 @@ def export_policy(run_dir: str, out_dir: str, step: int | None = None) -> int:
     run = load_run(run_dir, step)
     os.makedirs(out_dir, exist_ok=True)
     config = read_run_config(run_dir)
-    averaged = run.train_config.actor_average_rate > 0 and "exported_from" not in config
     with open(os.path.join(out_dir, "config.json"), "w") as f:
         json.dump({**config, "exported_from": {"run_dir": os.path.normpath(run_dir), "step": run.step,
-                                               "actor": "average" if averaged else "online"}},
+                                               "actor": run.actor}},
                   f, indent=1)
     metrics = os.path.join(run_dir, "metrics.jsonl")
     if os.path.exists(metrics):

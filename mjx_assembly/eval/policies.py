@@ -44,6 +44,10 @@ class LoadedRun:
     actor_params: Any
     """Actor parameters; with several seeds a leading seed axis."""
 
+    actor: str
+    """Which actor they are: "online", or "average" (the slow average of a run trained with
+    ``actor_average_rate > 0``, or an export of one)."""
+
     num_seeds: int
     """Seeds trained side by side in the run (1 for a plain run)."""
 
@@ -120,7 +124,11 @@ def load_run(run_dir: str, step: int | None = None, env=None,
     if num_seeds > 1:
         abstract = jax.tree.map(lambda x: jax.ShapeDtypeStruct((num_seeds,) + x.shape, x.dtype),
                                 abstract)
-    averaged = train_config.actor_average_rate > 0 and "exported_from" not in data
+    # An export holds one actor, the one it was exported with; before averages, always the online.
+    exported = data.get("exported_from")
+    averaged = train_config.actor_average_rate > 0 and exported is None
+    actor = (exported.get("actor", "online") if isinstance(exported, dict)
+             else "average" if averaged else "online")
     candidates = [step] if step is not None else sorted(steps, reverse=True)
     for i, s in enumerate(candidates):
         try:
@@ -146,7 +154,7 @@ def load_run(run_dir: str, step: int | None = None, env=None,
         raise EvalError(f"checkpoint {run_dir!r} step {step}: actor does not match the run's config "
                         f"(saved {diff[0]} vs expected {diff[1]}; was config.json edited?)")
     return LoadedRun(run_dir=run_dir, label=run_label(data, run_dir), train_config=train_config,
-                     step=int(step), actor_params=params, num_seeds=num_seeds, model=model)
+                     step=int(step), actor_params=params, actor=actor, num_seeds=num_seeds, model=model)
 
 
 def expert_policy(env) -> Policy:
