@@ -26,6 +26,7 @@ from flax import struct
 from mjx_assembly._quiet import quiet_mjx_import
 
 with quiet_mjx_import():
+    import mujoco
     from mujoco import mjx
 
 from mjx_assembly.env import compliance, kinematics, rewards, scene, uncertainty
@@ -113,11 +114,14 @@ class AssemblyEnv:
 
         if config.backend == "mjx":
             self.mjx_model = mjx.put_model(m, impl="jax")
-            data = mjx.make_data(self.mjx_model)
-            data = data.replace(qpos=data.qpos.at[self._qpos_adr].set(self._start_qpos),
-                                ctrl=data.ctrl.at[self._actuator_ids].set(self._start_qpos))
             # The F/T reading at the start pose (gravity load only) is the first "previous" reading.
-            self._init_data = jax.jit(mjx.forward)(self.mjx_model, data)
+            # C MuJoCo computes it: a jitted mjx.forward would cost a compile (~10 s on a CPU) for
+            # one call, and every step recomputes all but the state it carries.
+            data = mujoco.MjData(m)
+            data.qpos[self._qpos_adr] = self._start_qpos
+            data.ctrl[self._actuator_ids] = self._start_qpos
+            mujoco.mj_forward(m, data)
+            self._init_data = mjx.put_data(m, data, impl="jax")
         else:
             self.mjx_model = None
             self._init_data = KinematicData(
