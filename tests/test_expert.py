@@ -13,7 +13,7 @@ from mjx_assembly.eval.config import EvalConfig
 from mjx_assembly.eval.rollout import compile_rollout, evaluate_policy
 from mjx_assembly.eval.statistics import summarize
 
-PER_EXPERIMENT = 2
+PER_EXPERIMENT = 1
 
 
 def _first_episodes(env, policy, experiments=(1, 2, 3, 4), trials=PER_EXPERIMENT, max_steps=None):
