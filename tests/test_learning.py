@@ -1,11 +1,12 @@
 """``python train.py --preset cpu_rl`` learns from its reward alone, at the size of a CI run.
 
-Ten chunks reach only the curriculum's first rung (starts on the hole axis, in the bore or at the
+Ten chunks reach only the curriculum's first rungs (starts on the hole axis, in the bore or at the
 entrance), so this guards the update, not the assembly from the paper's start
 (benchmarks/LEVERS_CPU.md measures that over 240 chunks). Measured on the 2-core CPU with this
-command: seeds 0-2 succeeded in 58% / 59% / 53% of the episodes of chunks 2-10, and every seed
-raised the difficulty by chunk 2; the same run with ``--actor-lr 1e-9`` (an update that does not
-move the actor) succeeded in none of them after the random warm-up chunk and never raised it.
+command: the chunk success rates of chunks 2-10 averaged 52% / 54% / 51% for seeds 0-2, and every
+seed raised the difficulty (one step is 0.025) at chunk 2; the same run with ``--actor-lr 1e-9`` (an
+update that does not move the actor) succeeded in none of the episodes after the random warm-up
+chunk and never raised it.
 """
 
 from __future__ import annotations
@@ -34,4 +35,5 @@ def test_cpu_rl_learns_the_first_rung_from_reward_alone(tmp_path):
     # Chunk 1 is the random warm-up (12-19% success in the bore); the rest are the learner's.
     learnt = [r["success_rate"] for r in rows[1:] if r["success_rate"] is not None]
     assert len(learnt) >= 5 and np.mean(learnt) >= 0.35, learnt
-    assert max(r["curriculum_difficulty"] for r in rows) >= 0.05
+    step = config["curriculum_step"]
+    assert max(r["curriculum_difficulty"] for r in rows) >= step - 1e-6

@@ -370,7 +370,9 @@ _GUIDED = dict(expert_fraction=0.25, expert_noise=0.0, bc_weight=100.0, bc_q_nor
 # average of the online one (actor_average_rate): a horizon of 2,500 vector steps (50 chunks) on the
 # CPU held where 1,250 let the last checkpoint slip in two seeds of four (LEVERS_CPU.md, session
 # 12); at GPU scale the same number of gradient updates (16 per vector step instead of 4: 1/0.0015
-# steps), unmeasured on a GPU.
+# steps), unmeasured on a GPU. On the CPU the curriculum moves in half steps (0.025): with 0.05 one
+# seed of five never got past difficulty 0.75, with 0.025 all five reached the paper's pose
+# (LEVERS_CPU.md, end of session 12); the GPU's many more episodes per chunk keep 0.05.
 _RL = dict(twin_critics=True, target_noise=0.2, policy_delay=2, exploration_noise=0.1,
            exploration_noise_min=0.01, greedy_fraction=0.0625, n_step=3, max_episode_steps=300,
            reward_scale=0.01, success_reward=300.0, action_penalty=0.0, saturation_penalty=1.0,
@@ -415,7 +417,8 @@ PRESETS: dict[str, Preset] = {
         "observed by both agents, log-scale shaping towards the assembled pose, r_vc 300 with the "
         "success value bonus, a penalty on saturated actor logits, TD3 tricks, and a slow average "
         "of the actor's weights as the evaluated actor; CPU-sized.",
-        {**_CPU_SMALL, "num_envs": 32, "total_episodes": 20_000, **_RL, "actor_average_rate": 0.0004}),
+        {**_CPU_SMALL, "num_envs": 32, "total_episodes": 20_000, **_RL, "actor_average_rate": 0.0004,
+         "curriculum_step": 0.025}),
     "gpu_rl": Preset(
         "the levers of cpu_rl on the mjx env at GPU scale: 4096 envs, batch 4096, 16 updates per "
         "vector step.",
