@@ -35,10 +35,10 @@ def pytest_sessionfinish(session, exitstatus):
 # the 2-core machine, mostly MJX compiles and train.py runs), the short ones after them: the two
 # workers take whole files in this order, and the short ones then fill the gaps instead of one long
 # file running alone at the end. Within a file the order stays as written.
-_LONG_FILES = ("test_evaluation.py", "test_faults.py", "test_train_cli.py", "test_expert.py",
-               "test_uncertainty.py", "test_first_hour.py", "test_curriculum.py", "test_distributed.py",
-               "test_training.py", "test_env.py", "test_guidance.py", "test_algorithms.py",
-               "test_learning.py", "test_view.py")
+_LONG_FILES = ("test_evaluation.py", "test_faults.py", "test_train_cli.py", "test_uncertainty.py",
+               "test_first_hour.py", "test_distributed.py", "test_curriculum.py", "test_training.py",
+               "test_expert.py", "test_env.py", "test_guidance.py", "test_learning.py",
+               "test_algorithms.py", "test_view.py")
 
 
 def pytest_collection_modifyitems(session, config, items):
