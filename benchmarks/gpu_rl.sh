@@ -1,5 +1,6 @@
 #!/usr/bin/env bash
-# Reward-only (issue 14) device stages. Usage on the device, after installing the carried wheels:
+# Reward-only (issue 14) device stages. Usage on the device, after installing the carried wheels
+# (`python -m pip install --no-deps .whl/*.whl; python -m pip install --no-deps --no-build-isolation -e .`):
 #   bash benchmarks/gpu_rl.sh sweep   VARIANT...   # variants of gpu_rl on the toy, side by side
 #   bash benchmarks/gpu_rl.sh learn              # train.py --preset gpu_rl, export, eval on MJX
 # SECONDS_EACH, CHUNKS, BACKEND, TASK, SEEDS, LEARN_SECONDS, TRIALS, EXTRA, VARIANT come from the
@@ -23,7 +24,7 @@ case "$stage" in
       i=$((i + 1))
     done
     wait
-    grep -h "rl_sweep:" "$OUT"/sweep_*.log; grep -h -i "error\|Traceback" "$OUT"/sweep_*.log | head
+    grep -h "rl_sweep:" "$OUT"/sweep_[0-9]*.log; grep -h -i "error\|Traceback" "$OUT"/sweep_[0-9]*.log | head
     python benchmarks/rl_sweep.py --best --out "$OUT/sweep" | tee "$OUT/best_variant.txt" /tmp/best_variant.txt
     # One run directory per variant: packed, since at most 8 files come back from the device.
     (cd "$OUT" && tar czf sweep.tgz sweep && rm -rf sweep)
