@@ -56,23 +56,33 @@ class ExpertConfig:
 
 def make_expert(env: AssemblyEnv, config: ExpertConfig | None = None):
     """Returns ``policy(state) -> action`` (unbatched; vmap it)."""
+    apply, params = make_expert_apply(env, config)
+    return lambda state: apply(params, state)
+
+
+def make_expert_apply(env: AssemblyEnv, config: ExpertConfig | None = None):
+    """``(apply(params, state) -> action, params)``: the expert with its deliberate biases
+    (``position_bias``, ``angle_bias``) as parameters, so that a compiled rollout of one expert
+    serves every bias (``eval.rollout.StatePolicy``); the other fields are fixed."""
     cfg = config or ExpertConfig()
     env_cfg = env.config
     depth_goal = env_cfg.success_depth + cfg.overshoot
     yaw_options = _yaw_options(env_cfg)
+    params = {"position_bias": jnp.asarray(cfg.position_bias, jnp.float32),
+              "angle_bias": jnp.asarray(cfg.angle_bias, jnp.float32)}
 
     @full_float32
-    def policy(state: State) -> jax.Array:
+    def apply(params: dict[str, jax.Array], state: State) -> jax.Array:
         qpos = state.info["target"]
         hole_pos, hole_rot = env.control_hole(state)  # the observed hole, never the physical one
         tip_pos, tip_rot = kinematics.tip_pose(qpos)
-        goal_rot = _goal_rotation(hole_rot, tip_rot, yaw_options, cfg.angle_bias)
+        goal_rot = _goal_rotation(hole_rot, tip_rot, yaw_options, params["angle_bias"])
         rel = hole_rot.T @ (tip_pos - hole_pos)
-        lateral = jnp.linalg.norm(rel[:2] - jnp.asarray(cfg.position_bias))
+        lateral = jnp.linalg.norm(rel[:2] - params["position_bias"])
         angle_err = jnp.linalg.norm(kinematics.rotation_error_vector(tip_rot, goal_rot))
         aligned = (lateral < cfg.align_position) & (angle_err < cfg.align_angle)
         inside = rel[2] < 0.0
-        bias = jnp.asarray([cfg.position_bias[0], cfg.position_bias[1], 0.0])
+        bias = jnp.concatenate([params["position_bias"], jnp.zeros(1, jnp.float32)])
         standoff_goal = hole_pos + hole_rot @ (bias + jnp.array([0.0, 0.0, cfg.standoff]))
         below_standoff = rel[2] < cfg.standoff - 1e-3
         # Descend once lined up (and keep descending once in the bore); while lined up only in
@@ -92,7 +102,7 @@ def make_expert(env: AssemblyEnv, config: ExpertConfig | None = None):
         # allows, direction kept (damped least squares + the 3° joint limit for joint actions).
         return env.action_of_twist(twist, qpos, hole_pos, hole_rot, damping=cfg.damping)
 
-    return policy
+    return apply, params
 
 
 def _yaw_options(config) -> tuple[float, ...]:

@@ -47,10 +47,23 @@ class ActorPolicy(NamedTuple):
         return self.apply(self.params, state.obs)
 
 
+class StatePolicy(NamedTuple):
+    """``apply(params, state) -> action[6]`` and its ``params``: as :class:`ActorPolicy`, for a
+    policy that reads the whole state (the scripted expert, ``env.expert.make_expert_apply``)."""
+
+    apply: Callable[[Any, Any], jax.Array]
+    params: Any
+
+    def __call__(self, state) -> jax.Array:
+        return self.apply(self.params, state)
+
+
 def _split(policy: Policy) -> tuple[Callable[[Any, Any], jax.Array], Any]:
     """(``act(params, state)``, params) of any policy; a plain one has no parameters (None)."""
     if isinstance(policy, ActorPolicy):
         return lambda params, state: policy.apply(params, state.obs), policy.params
+    if isinstance(policy, StatePolicy):
+        return policy.apply, policy.params
     return lambda params, state: policy(state), None
 
 
@@ -70,10 +83,11 @@ def reset_inputs(env, keys: jax.Array) -> tuple[jax.Array, jax.Array, jax.Array]
     return jax.jit(jax.vmap(env.reset_inputs))(keys)
 
 
-def make_rollout(env, policy: Policy, max_steps: int, chunk_steps: int, record: bool = False):
-    """``(init(*reset_inputs(env, keys)) -> carry, run_chunk(carry, params) -> (carry, trace))``,
-    both jitted and batched over trials; ``params`` are those of ``policy`` or of another policy
-    with the same function (``ActorPolicy``), None for a policy without them.
+def make_rollout(env, policy: Policy, chunk_steps: int, record: bool = False):
+    """``(init(*reset_inputs(env, keys), limit) -> carry, run_chunk(carry, params) -> (carry,
+    trace))``, both jitted and batched over trials; ``limit[trials]`` is each trial's step limit,
+    an input so that one compile serves every limit; ``params`` are those of ``policy`` or of
+    another policy with the same function (``ActorPolicy``), None for a policy without them.
 
     ``carry = (env_states, records)``. ``records`` per trial: ``active`` (first episode still
     running), the outcome flags, ``length`` (steps of the first episode), ``return``, the sum of each
@@ -84,7 +98,7 @@ def make_rollout(env, policy: Policy, max_steps: int, chunk_steps: int, record: 
     terms = [f"reward/{t}" for t in REWARD_TERMS]
     act, _ = _split(policy)
 
-    def init_one(key, hole_pos, hole_quat, *pose_error):
+    def init_one(key, hole_pos, hole_quat, limit, *pose_error):
         # An optional per-trial pose error size (robustness grids): one compile serves every size.
         state = env.reset_with_hole(key, hole_pos, hole_quat,
                                     **({"pose_error": pose_error[0]} if pose_error else {}))
@@ -92,6 +106,7 @@ def make_rollout(env, policy: Policy, max_steps: int, chunk_steps: int, record: 
         rec = {
             "active": jnp.ones((), bool),
             "t": jnp.zeros((), jnp.int32),
+            "limit": jnp.asarray(limit, jnp.int32),
             "length": jnp.zeros((), jnp.int32),
             "return": zero,
             **{o: jnp.zeros((), bool) for o in OUTCOMES},
@@ -118,7 +133,7 @@ def make_rollout(env, policy: Policy, max_steps: int, chunk_steps: int, record: 
         nxt = env.step(state, action)
         m = nxt.metrics
         # A trial is live until its first episode ends; steps past the limit count for nothing.
-        live = rec["active"] & (rec["t"] < max_steps)
+        live = rec["active"] & (rec["t"] < rec["limit"])
         done = live & (nxt.done > 0)
         new = dict(rec)
         new["t"] = rec["t"] + 1
@@ -140,7 +155,7 @@ def make_rollout(env, policy: Policy, max_steps: int, chunk_steps: int, record: 
         new["nan_action_steps"] = rec["nan_action_steps"] + (live & (m["nan_action"] > 0)).astype(jnp.int32)
         # Env truncation (its own step limit) is a timeout; so is reaching the rollout's limit.
         truncated = done & (m["success"] + m["collision"] + m["out_of_workspace"] + m["nan"] == 0)
-        hit_limit = live & ~done & (new["t"] >= max_steps)
+        hit_limit = live & ~done & (new["t"] >= rec["limit"])
         new["timeout"] = rec["timeout"] | truncated | hit_limit
         new["active"] = live & ~done & ~hit_limit
         trace = None
@@ -184,10 +199,11 @@ def rollout(env, policy: Policy, keys: jax.Array, max_steps: int, chunk_steps: i
     steps skipped when every trial ends early. ``pose_error`` ``[trials, 4]``: each trial's hole
     pose error size (``AssemblyEnv.reset_with_hole``), else the env's own.
     """
-    init, run_chunk = compiled or make_rollout(env, policy, max_steps, chunk_steps, record)
+    init, run_chunk = compiled or make_rollout(env, policy, chunk_steps, record)
     params = _split(policy)[1]
     extra = () if pose_error is None else (jnp.asarray(pose_error, jnp.float32),)
-    carry = init(*reset_inputs(hole_env or env, keys), *extra)
+    limit = jnp.full((keys.shape[0],), max_steps, jnp.int32)
+    carry = init(*reset_inputs(hole_env or env, keys), limit, *extra)
     traces = []
     steps = 0
     while steps < max_steps:
@@ -201,7 +217,7 @@ def rollout(env, policy: Policy, keys: jax.Array, max_steps: int, chunk_steps: i
         if finished:
             break
     records = {k: np.asarray(v) for k, v in jax.device_get(carry[1]).items()}
-    records.pop("active"), records.pop("t")
+    records.pop("active"), records.pop("t"), records.pop("limit")
     # A failed trial that saw a non-finite action failed because of it, whatever it ended in.
     records["nan_action"] = (records["nan_action_steps"] > 0) & ~records["success"]
     for o in OUTCOMES:
@@ -218,7 +234,7 @@ def rollout(env, policy: Policy, keys: jax.Array, max_steps: int, chunk_steps: i
 def compile_rollout(env, policy: Policy, config: EvalConfig):
     """The ``make_rollout`` pair :func:`evaluate_policy` runs for ``config`` (reusable across
     experiments through its ``compiled`` argument)."""
-    return make_rollout(env, policy, config.max_steps or env.config.max_episode_steps, config.chunk_steps)
+    return make_rollout(env, policy, config.chunk_steps)
 
 
 def evaluate_policy(env, policy: Policy, config: EvalConfig, hole_env=None,
