@@ -30,6 +30,7 @@ case "$stage" in
     (cd "$OUT" && tar czf sweep.tgz sweep && rm -rf sweep)
     ;;
   learn)
+    # --overwrite: a warm machine keeps the run directory of an earlier call of this stage.
     task=${TASK:-square}; run=runs/rl_${task}_${BACKEND:-kinematic}
     # VARIANT: a sweep variant (NAME:FIELD=VALUE,...) trained with train.py; "best": the last sweep's.
     variant=${VARIANT:-}; [ "$variant" = best ] && variant=$(cat /tmp/best_variant.txt)
@@ -38,7 +39,7 @@ case "$stage" in
       echo "variant: $variant"
     fi
     timeout $(( ${LEARN_SECONDS:-240} + 200 )) python train.py --preset gpu_rl --backend ${BACKEND:-kinematic} \
-      --task "$task" --num-seeds ${SEEDS:-3} --out "$run" --no-progress --max-seconds ${LEARN_SECONDS:-240} \
+      --task "$task" --num-seeds ${SEEDS:-3} --out "$run" --overwrite --no-progress --max-seconds ${LEARN_SECONDS:-240} \
       ${EXTRA:-} > "$OUT/learn_$task.log" 2>&1
     echo "learn rc=$?"; grep -v "^Failed to import" "$OUT/learn_$task.log" | tail -n 4
     python -m mjx_assembly.eval.export "$run" "$OUT/rl_${task}_policy"
