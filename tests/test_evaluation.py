@@ -350,11 +350,13 @@ def test_shipped_comparison_reproduces_its_eval(name, tmp_path):
 
 
 RANDOMIZED = (("dmddpg_square_randomized_3seeds", 1), ("dmddpg_square_gpu_randomized", 0),
-              ("dmddpg_round_gpu_randomized", 0), ("dmddpg_square_gpu_mjx_randomized", 0))
+              ("dmddpg_round_gpu_randomized", 0), ("dmddpg_square_gpu_mjx_randomized", 0),
+              ("dmddpg_square_rl_cpu_randomized", 0))
 """(folder, seed index) of the actors trained with the hole pose drawn per episode (tilt in
 [-7.5°, 47.5°], position ±0.1 m): the CPU run's seed 1 assembled 16/16 in each experiment of
 Sec 5.3 on the toy and 8/8 on MJX when shipped; the three H100 runs (two on the toy, one on MJX)
-256/256 in each on MJX."""
+256/256 in each on MJX; the reward-only CPU run (``cpu_rl``, no expert anywhere) 32/32 in each on
+the toy."""
 
 
 @pytest.mark.parametrize("name,seed_index,backend", _on_backends(list(RANDOMIZED), MJX_RANDOMIZED))
