@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from typing import Callable
 
 import jax
 import jax.numpy as jnp
@@ -60,7 +61,8 @@ def make_expert(env: AssemblyEnv, config: ExpertConfig | None = None):
     return lambda state: apply(params, state)
 
 
-def make_expert_apply(env: AssemblyEnv, config: ExpertConfig | None = None):
+def make_expert_apply(env: AssemblyEnv, config: ExpertConfig | None = None
+                      ) -> tuple[Callable[[dict[str, jax.Array], State], jax.Array], dict[str, jax.Array]]:
     """``(apply(params, state) -> action, params)``: the expert with its deliberate biases
     (``position_bias``, ``angle_bias``) as parameters, so that a compiled rollout of one expert
     serves every bias (``eval.rollout.StatePolicy``); the other fields are fixed."""

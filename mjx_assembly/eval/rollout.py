@@ -87,7 +87,8 @@ def make_rollout(env, policy: Policy, chunk_steps: int, record: bool = False):
     """``(init(*reset_inputs(env, keys), limit) -> carry, run_chunk(carry, params) -> (carry,
     trace))``, both jitted and batched over trials; ``limit[trials]`` is each trial's step limit,
     an input so that one compile serves every limit; ``params`` are those of ``policy`` or of
-    another policy with the same function (``ActorPolicy``), None for a policy without them.
+    another policy with the same function (``ActorPolicy``, ``StatePolicy``), None for a policy
+    without them.
 
     ``carry = (env_states, records)``. ``records`` per trial: ``active`` (first episode still
     running), the outcome flags, ``length`` (steps of the first episode), ``return``, the sum of each
