@@ -3,7 +3,8 @@
 # (`python -m pip install --no-deps .whl/*.whl; python -m pip install --no-deps --no-build-isolation -e .`):
 #   bash benchmarks/gpu_rl.sh sweep   VARIANT...   # variants of gpu_rl on the toy, side by side
 #   bash benchmarks/gpu_rl.sh learn              # train.py --preset gpu_rl, export, eval on MJX
-# SECONDS_EACH, CHUNKS, BACKEND, TASK, SEEDS, LEARN_SECONDS, TRIALS, EXTRA, VARIANT come from the
+#   bash benchmarks/gpu_rl.sh learn_par          # the same, one train.py process per task and seed
+# SECONDS_EACH, CHUNKS, BACKEND, TASK, TASKS, SEEDS, LEARN_SECONDS, TRIALS, EXTRA, VARIANT come from the
 # environment; MEM_TOTAL (default 0.9) is the share of GPU memory the sweep's processes split, so that
 # a learn stage can run beside a sweep with XLA_PYTHON_CLIENT_MEM_FRACTION set to the rest.
 set -u
@@ -55,5 +56,43 @@ case "$stage" in
       echo "eval seed $s"; grep -v "^Failed to import" "$OUT/eval_${task}_s$s.log" | tail -n 12
     done
     (cd "$OUT" && tar czf "rl_${task}.tgz" "rl_${task}_policy" && rm -rf "rl_${task}_policy")
+    ;;
+  learn_par)
+    # One train.py process per (task, seed), side by side on the one GPU: in session 14 three
+    # single-seed processes each ran ~4x the chunks per second of one process of three vmapped
+    # seeds at 4,096 envs (RESULTS.md), so seeds are processes here, not a vmap axis.
+    backend=${BACKEND:-kinematic}; jobs=()
+    for task in ${TASKS:-square round}; do
+      for s in $(seq 0 $(( ${SEEDS:-3} - 1 ))); do jobs+=("$task:$s"); done
+    done
+    frac=$(python -c "print(round(${MEM_TOTAL:-0.9} / ${#jobs[@]}, 3))")
+    for j in "${jobs[@]}"; do
+      task=${j%%:*}; s=${j##*:}
+      XLA_PYTHON_CLIENT_MEM_FRACTION=$frac timeout $(( ${LEARN_SECONDS:-240} + 200 )) python train.py \
+        --preset gpu_rl --backend $backend --task $task --seed $s --out runs/rl_${task}_${backend}_s$s \
+        --overwrite --no-progress --max-seconds ${LEARN_SECONDS:-240} ${EXTRA:-} \
+        > "$OUT/learn_${task}_s$s.log" 2>&1 &
+    done
+    wait
+    mkdir -p "$OUT/runs"
+    for j in "${jobs[@]}"; do
+      task=${j%%:*}; s=${j##*:}; run=runs/rl_${task}_${backend}_s$s
+      echo "learn $task seed $s:"; grep -v "^Failed to import" "$OUT/learn_${task}_s$s.log" | tail -n 3
+      mkdir -p "$OUT/runs/run_${task}_s$s"; cp "$run/config.json" "$run/metrics.jsonl" "$OUT/runs/run_${task}_s$s/"
+      python -m mjx_assembly.eval.export "$run" "$OUT/runs/policy_${task}_s$s" > /dev/null &
+    done
+    wait
+    # Each eval compiles its own MJX rollout, mostly on the host's CPUs.
+    for j in "${jobs[@]}"; do
+      task=${j%%:*}; s=${j##*:}
+      XLA_PYTHON_CLIENT_MEM_FRACTION=${EVAL_MEM_FRACTION:-0.1} timeout ${EVAL_SECONDS:-240} python eval.py \
+        --checkpoint "$OUT/runs/policy_${task}_s$s" --backend mjx --experiment all \
+        --trials ${TRIALS:-256} --out "$OUT/runs/policy_${task}_s$s/eval_mjx" > "$OUT/eval_${task}_s$s.log" 2>&1 &
+    done
+    wait
+    for j in "${jobs[@]}"; do
+      task=${j%%:*}; s=${j##*:}
+      echo "eval $task seed $s"; grep -v "^Failed to import" "$OUT/eval_${task}_s$s.log" | grep "succeeded\|rror"
+    done
     ;;
 esac

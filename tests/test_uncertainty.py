@@ -318,17 +318,38 @@ def test_eval_cli_refuses_bad_pose_error_options_in_one_line(tmp_path, capsys):
 
 @pytest.mark.slow
 def test_search_assembles_where_the_expert_collides_on_mjx():
-    """MJX, hole 1 mm off sideways, one trial each from 20 mm above it: the expert lands on the
-    top face at 50 mm/s and collides; the search pecks, finds the hole and assembles."""
-    env = make_env(task="square", start_qpos=ALIGNED_20MM, hole_lateral_error=0.001, max_episode_steps=120)
-    for make, want in ((make_expert, "collision"), (make_search, "success")):
-        policy = make(env)
-        step = jax.jit(lambda s: env.step(s, policy(s)))
-        state = jax.jit(env.reset)(jax.random.PRNGKey(0))
-        for _ in range(120):
-            state = step(state)
-            if float(state.done):
-                break
-        outcome = "success" if float(state.metrics["success"]) else (
-            "collision" if float(state.metrics["collision"]) else "other")
-        assert outcome == want, (make.__name__, outcome)
+    """MJX, hole 1 mm off sideways in a random direction, from 20 mm above it: the expert lands on
+    the top face at 50 mm/s and collides; the search pecks, finds the hole and assembles.
+
+    One trial of the expert and three of the search, the first on the expert's hole, in one
+    compiled rollout. A single trial is not a rate: at 1 mm the search's first peck can drop the
+    shaft in at the edge of the 0.4 mm free play, and whether the wall is then met on the way down
+    depends on the last bits of the physics (PRNGKey(0) alone collided on one CPU and assembled on
+    another). On the development CPU, 8 directions each: expert 8/8 collisions, search 8/8
+    successes within 200 steps (3 of them after step 120)."""
+    steps = 200
+    env = make_env(task="square", start_qpos=ALIGNED_20MM, hole_lateral_error=0.001,
+                   max_episode_steps=steps)
+    expert, search = make_expert(env), make_search(env)
+    keys = jax.random.split(jax.random.PRNGKey(0), 3)
+    keys = jnp.concatenate([keys[:1], keys])
+    uses_search = jnp.asarray([False, True, True, True])
+
+    def act(state, searching):
+        return jnp.where(searching, search(state), expert(state))
+
+    def rollout(keys):
+        def body(carry, _):
+            state, end = carry
+            state = jax.vmap(lambda s, b: env.step(s, act(s, b)))(state, uses_search)
+            code = jnp.where(state.metrics["success"] > 0, 1,
+                             jnp.where(state.metrics["collision"] > 0, 2, 3))
+            return (state, jnp.where((end == 0) & (state.done > 0), code, end)), None
+
+        start = jax.vmap(env.reset)(keys)
+        (_, end), _ = jax.lax.scan(body, (start, jnp.zeros(len(keys), jnp.int32)), None, length=steps)
+        return end
+
+    end = np.asarray(jax.jit(rollout)(keys))  # 1 success, 2 collision, 3 other end, 0 none
+    assert end[0] == 2, end
+    assert (end[1:] == 1).sum() >= 2, end
