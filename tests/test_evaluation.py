@@ -370,3 +370,19 @@ def test_shipped_randomized_policy_generalizes(name, seed_index, backend, tmp_pa
     rows = list(csv.DictReader(open(out / "trials.csv")))
     assert sorted({r["experiment"] for r in rows}) == ["1", "2", "3", "4"]
     assert [r["outcome"] for r in rows] == ["success"] * (4 * trials), rows
+
+
+def test_shipped_reward_only_round_policy_assembles_on_the_toy(tmp_path):
+    """The round hole learnt from reward alone (``cpu_rl``, hole pose drawn per episode, seed 0,
+    480 chunks on the CPU; benchmarks/LEVERS_CPU.md, session 15): shipped with 32 / 32 / 32 / 29
+    of 32 toy trials in experiments 1-4 (experiment 4: 3 collisions). The bound leaves room for a
+    trial or two that another CPU's rounding tips over; an actor that has forgotten the task gets
+    none of them (seed 1 of the same run, 0 / 0 / 32 / 32)."""
+    out = tmp_path / "eval"
+    path = os.path.join(ROOT, "checkpoints", "dmddpg_round_rl_cpu_randomized")
+    assert _eval_py().main(["--checkpoint", path, "--backend", "kinematic", "--trials", "32",
+                            "--experiment", "all", "--out", str(out)]) == 0
+    rows = list(csv.DictReader(open(out / "trials.csv")))
+    successes = [sum(r["outcome"] == "success" for r in rows if r["experiment"] == str(e))
+                 for e in (1, 2, 3, 4)]
+    assert all(n >= 27 for n in successes), successes
