@@ -62,21 +62,22 @@ case "$stage" in
     # single-seed processes each ran ~4x the chunks per second of one process of three vmapped
     # seeds at 4,096 envs (RESULTS.md), so seeds are processes here, not a vmap axis.
     backend=${BACKEND:-kinematic}; jobs=()
+    job() { task=${1%%:*}; s=${1##*:}; run=runs/rl_${task}_${backend}_s$s; }  # "TASK:SEED"
     for task in ${TASKS:-square round}; do
       for s in $(seq 0 $(( ${SEEDS:-3} - 1 ))); do jobs+=("$task:$s"); done
     done
     frac=$(python -c "print(round(${MEM_TOTAL:-0.9} / ${#jobs[@]}, 3))")
     for j in "${jobs[@]}"; do
-      task=${j%%:*}; s=${j##*:}
+      job "$j"
       XLA_PYTHON_CLIENT_MEM_FRACTION=$frac timeout $(( ${LEARN_SECONDS:-240} + 200 )) python train.py \
-        --preset gpu_rl --backend $backend --task $task --seed $s --out runs/rl_${task}_${backend}_s$s \
+        --preset gpu_rl --backend $backend --task $task --seed $s --out "$run" \
         --overwrite --no-progress --max-seconds ${LEARN_SECONDS:-240} ${EXTRA:-} \
         > "$OUT/learn_${task}_s$s.log" 2>&1 &
     done
     wait
     mkdir -p "$OUT/runs"
     for j in "${jobs[@]}"; do
-      task=${j%%:*}; s=${j##*:}; run=runs/rl_${task}_${backend}_s$s
+      job "$j"
       echo "learn $task seed $s:"; grep -v "^Failed to import" "$OUT/learn_${task}_s$s.log" | tail -n 3
       mkdir -p "$OUT/runs/run_${task}_s$s"; cp "$run/config.json" "$run/metrics.jsonl" "$OUT/runs/run_${task}_s$s/"
       python -m mjx_assembly.eval.export "$run" "$OUT/runs/policy_${task}_s$s" > /dev/null &
@@ -84,14 +85,14 @@ case "$stage" in
     wait
     # Each eval compiles its own MJX rollout, mostly on the host's CPUs.
     for j in "${jobs[@]}"; do
-      task=${j%%:*}; s=${j##*:}
+      job "$j"
       XLA_PYTHON_CLIENT_MEM_FRACTION=${EVAL_MEM_FRACTION:-0.1} timeout ${EVAL_SECONDS:-240} python eval.py \
         --checkpoint "$OUT/runs/policy_${task}_s$s" --backend mjx --experiment all \
         --trials ${TRIALS:-256} --out "$OUT/runs/policy_${task}_s$s/eval_mjx" > "$OUT/eval_${task}_s$s.log" 2>&1 &
     done
     wait
     for j in "${jobs[@]}"; do
-      task=${j%%:*}; s=${j##*:}
+      job "$j"
       echo "eval $task seed $s"; grep -v "^Failed to import" "$OUT/eval_${task}_s$s.log" | grep "succeeded\|rror"
     done
     ;;

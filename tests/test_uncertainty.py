@@ -132,20 +132,23 @@ def test_the_physical_hole_moves_and_the_observation_keeps_the_nominal_pose():
         assert outcome == [want] * 4, (e.config.hole_lateral_error, outcome)
 
 
-def _first_outcomes(env, steps, n=4):
-    """How each of ``n`` expert episodes first ended (None: it did not end in ``steps``)."""
-    policy = make_expert(env)
+def _first_outcomes(env, steps, keys=None, act=None):
+    """How each episode, one per key (default: four), first ended (None: it did not end in
+    ``steps``), in one compiled rollout. ``act`` maps the batch of states to their actions
+    (default: the expert in every env)."""
+    keys = jax.random.split(jax.random.PRNGKey(2), 4) if keys is None else keys
+    act = jax.vmap(make_expert(env)) if act is None else act
 
     @jax.jit
     def run(keys):
         def body(state, _):
-            state = jax.vmap(env.step)(state, jax.vmap(policy)(state))
+            state = jax.vmap(env.step)(state, act(state))
             return state, (state.done, state.metrics["success"], state.metrics["collision"])
         return jax.lax.scan(body, jax.vmap(env.reset)(keys), None, length=steps)[1]
 
-    done, success, collision = jax.device_get(run(jax.random.split(jax.random.PRNGKey(2), n)))
+    done, success, collision = jax.device_get(run(keys))
     outcome = []
-    for i in range(n):
+    for i in range(len(keys)):
         ends = np.flatnonzero(done[:, i])
         t = ends[0] if len(ends) else None
         outcome.append(None if t is None else "success" if success[t, i] else
@@ -335,21 +338,9 @@ def test_search_assembles_where_the_expert_collides_on_mjx():
     keys = jnp.concatenate([keys[:1], keys])
     uses_search = jnp.asarray([False, True, True, True])
 
-    def act(state, searching):
-        return jnp.where(searching, search(state), expert(state))
+    def act(states):
+        return jax.vmap(lambda s, b: jnp.where(b, search(s), expert(s)))(states, uses_search)
 
-    def rollout(keys):
-        def body(carry, _):
-            state, end = carry
-            state = jax.vmap(lambda s, b: env.step(s, act(s, b)))(state, uses_search)
-            code = jnp.where(state.metrics["success"] > 0, 1,
-                             jnp.where(state.metrics["collision"] > 0, 2, 3))
-            return (state, jnp.where((end == 0) & (state.done > 0), code, end)), None
-
-        start = jax.vmap(env.reset)(keys)
-        (_, end), _ = jax.lax.scan(body, (start, jnp.zeros(len(keys), jnp.int32)), None, length=steps)
-        return end
-
-    end = np.asarray(jax.jit(rollout)(keys))  # 1 success, 2 collision, 3 other end, 0 none
-    assert end[0] == 2, end
-    assert (end[1:] == 1).sum() >= 2, end
+    outcome = _first_outcomes(env, steps, keys, act)
+    assert outcome[0] == "collision", outcome
+    assert outcome[1:].count("success") >= 2, outcome
