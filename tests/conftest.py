@@ -38,7 +38,7 @@ def pytest_sessionfinish(session, exitstatus):
 _LONG_FILES = ("test_evaluation.py", "test_faults.py", "test_train_cli.py", "test_uncertainty.py",
                "test_first_hour.py", "test_distributed.py", "test_curriculum.py", "test_training.py",
                "test_expert.py", "test_env.py", "test_guidance.py", "test_learning.py",
-               "test_algorithms.py", "test_view.py")
+               "test_algorithms.py", "test_view.py", "test_hole_poses.py")
 
 
 def pytest_collection_modifyitems(session, config, items):

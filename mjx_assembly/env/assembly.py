@@ -202,11 +202,22 @@ class AssemblyEnv:
         c = self.config
         k_pos, k_tilt, k_yaw = jax.random.split(key, 3)
         shift = jax.random.uniform(k_pos, (2,), minval=-1.0, maxval=1.0) * jnp.asarray(c.hole_pos_range)
-        pos = jnp.asarray(c.hole_pos, jnp.float32) + jnp.concatenate([shift, jnp.zeros(1)])
+        # fold_in for the draws added later, and only when they are on: the poses of configs
+        # without them stay the ones drawn before they existed.
+        height = jnp.zeros(1)
+        if c.hole_height_range > 0:
+            height = c.hole_height_range * jax.random.uniform(jax.random.fold_in(key, 1), (1,),
+                                                              minval=-1.0, maxval=1.0)
+        pos = jnp.asarray(c.hole_pos, jnp.float32) + jnp.concatenate([shift, height])
         tilt = c.hole_tilt + c.hole_tilt_range * jax.random.uniform(k_tilt, (), minval=-1.0, maxval=1.0)
+        tilt_axis = jnp.array([1.0, 0.0, 0.0])
+        if c.hole_tilt_axis_range > 0:
+            azimuth = c.hole_tilt_axis_range * jax.random.uniform(jax.random.fold_in(key, 2), (),
+                                                                  minval=-1.0, maxval=1.0)
+            tilt_axis = jnp.stack([jnp.cos(azimuth), jnp.sin(azimuth), 0.0])
         yaw = c.hole_yaw_range * jax.random.uniform(k_yaw, (), minval=-1.0, maxval=1.0)
         quat = kinematics.quaternion_multiply(
-            kinematics.axis_angle_quaternion([1.0, 0.0, 0.0], tilt),
+            kinematics.axis_angle_quaternion(tilt_axis, tilt),
             kinematics.axis_angle_quaternion([0.0, 0.0, 1.0], yaw))
         return pos, quat
 
@@ -236,6 +247,8 @@ class AssemblyEnv:
         key, k_start = jax.random.split(key)
         obs_hole_pos = hole_pos = jnp.asarray(hole_pos, jnp.float32)
         hole_quat = jnp.asarray(hole_quat, jnp.float32)
+        if c.round_yaw_invariant and c.task == "round":
+            hole_quat = kinematics.swing_quaternion(hole_quat)
         obs_hole_rot = hole_rot = kinematics.quaternion_to_rotation(hole_quat)
         extra = {}
         if c.pose_uncertain:

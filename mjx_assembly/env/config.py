@@ -267,6 +267,21 @@ class EnvConfig:
     hole_yaw_range: float = 0.0
     """Half-range in rad of a uniform yaw of the hole about its own axis."""
 
+    hole_height_range: float = 0.0
+    """Half-range in m of a uniform shift of the hole along the world vertical (z)."""
+
+    hole_tilt_axis_range: float = 0.0
+    """Half-range in rad of the direction of the tilt axis in the horizontal plane, measured from
+    the world x axis: 0 tilts about x as in Sec 5.3; π draws the tilt axis uniformly among all
+    horizontal axes, so the hole leans towards any side."""
+
+    round_yaw_invariant: bool = False
+    """Round hole: drop the hole's yaw about its own axis from every pose the env is given (the
+    frame kept is the shortest rotation from the world vertical to the hole axis), so that the
+    observation, the action frame and the tests see one frame per axis direction and a policy
+    cannot depend on a yaw the round hole's shape does not have. No effect on the square hole,
+    whose yaw is physical. Off: the pose as given, as in the paper."""
+
     # --- uncertainty: the hole the controller is told about vs the hole that is there ---
     hole_lateral_error: float = 0.0
     """Distance, m, between the observed and the physical hole entrance in the observed hole's
@@ -451,7 +466,10 @@ class EnvConfig:
             raise ConfigError("start_qpos needs six joint angles")
         if len(self.hole_pos) != 3 or len(self.hole_pos_range) != 2:
             raise ConfigError("hole_pos needs (x, y, z) and hole_pos_range needs (dx, dy)")
+        if not 0.0 <= self.hole_tilt_axis_range <= math.pi:
+            raise ConfigError(f"hole_tilt_axis_range must lie in [0, π], got {self.hole_tilt_axis_range}")
         check_non_negative(self, "hole_pos_range", "start_noise", "hole_tilt_range", "hole_yaw_range",
+                           "hole_height_range",
                            "shaping_potential", "shaping_orientation", "step_reward_weight",
                            "curriculum_lateral_slope", "curriculum_joint_noise", "curriculum_top_angle",
                            "shaping_lateral_scale", "shaping_angle_scale")

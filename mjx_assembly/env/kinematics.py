@@ -136,6 +136,16 @@ def axis_angle_quaternion(axis, angle) -> jax.Array:
     return jnp.concatenate([jnp.cos(half)[None], jnp.sin(half) * axis])
 
 
+def swing_quaternion(quat: jax.Array) -> jax.Array:
+    """The shortest rotation that takes the world z axis to the z axis of ``quat`` ([w, x, y, z]):
+    ``quat`` without its twist about its own z axis. Undefined only for an axis pointing straight
+    down, which no hole pose reaches."""
+    n = quaternion_to_rotation(quat)[:, 2]
+    # [1 + e_z·n, e_z × n] is twice the half-angle quaternion of that rotation, before normalizing.
+    swing = jnp.stack([1.0 + n[2], -n[1], n[0], jnp.zeros_like(n[0])])
+    return swing / jnp.linalg.norm(swing)
+
+
 def rotation_angle(rot: jax.Array) -> jax.Array:
     """Angle of a rotation matrix, rad, as atan2(sin, cos): arccos of the trace resolves nothing
     below ~0.05° in float32, a fifth of the bore's tilt tolerance."""

@@ -63,7 +63,8 @@ def eval_env_config(base: EnvConfig, experiment: int, task: str | None = None,
     if paper_conditions:
         defaults = EnvConfig()
         config = config.replace(start_qpos=defaults.start_qpos, start_noise=0.0,
-                                hole_tilt_range=0.0, hole_yaw_range=0.0, hole_pos=defaults.hole_pos,
+                                hole_tilt_range=0.0, hole_yaw_range=0.0, hole_height_range=0.0,
+                                hole_tilt_axis_range=0.0, hole_pos=defaults.hole_pos,
                                 # The paper's tests know the hole exactly and read a clean sensor.
                                 **{f: getattr(defaults, f) for f in NOMINAL_FIELDS})
     return experiment_config(experiment, config)
