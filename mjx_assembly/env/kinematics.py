@@ -141,7 +141,7 @@ def swing_quaternion(quat: jax.Array) -> jax.Array:
     ``quat`` without its twist about its own z axis. Undefined only for an axis pointing straight
     down, which no hole pose reaches."""
     n = quaternion_to_rotation(quat)[:, 2]
-    # [1 + e_z·n, e_z × n] is twice the half-angle quaternion of that rotation, before normalizing.
+    # [1 + e_z·n, e_z × n] = 2 cos(θ/2) [cos(θ/2), sin(θ/2) u] for the rotation by θ about u.
     swing = jnp.stack([1.0 + n[2], -n[1], n[0], jnp.zeros_like(n[0])])
     return swing / jnp.linalg.norm(swing)
 
