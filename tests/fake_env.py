@@ -32,6 +32,7 @@ class FakeEnv:
     agent_obs_indices = (np.array([0, 1, 2, 6, 7, 8]), np.array([3, 4, 5, 9, 10, 11]))
     agent_action_indices = ((0, 1, 2), (3, 4, 5))
     config: Any = None
+    compiler_options = None  # XLA's defaults, as for the kinematic toy
 
     def __init__(self, max_episode_steps: int = 10):
         self.max_episode_steps = max_episode_steps

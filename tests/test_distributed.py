@@ -133,14 +133,9 @@ def test_bad_devices_flag_exits_2_with_one_line(flags, text, capsys, tmp_path):
 
 # --- 2 devices (subprocesses) ---------------------------------------------------------------------
 
-def test_sharded_chunk_equals_single_device_on_the_same_global_batch():
-    """(1) On a 1-device mesh the sharded path is today's jit(run_chunk), bit for bit. (2) A chunk on
-    2 devices (each samples half of every batch from its own env shard; XLA all-reduces the
-    gradients) equals the same chunk on 1 device fed the same global batches (sample_shards=2):
-    params, optimizer states, replay, env states all close after 6 vector steps with 6 updates.
-    (3) A single update on a batch sharded over 2 devices equals the unsharded update, and the
-    compiled chunk all-reduces and never all-gathers the replay."""
-    out = _python(PRELUDE + """
+# The 2-device checks: each runs in turn in one subprocess (one start-up, and the programs they
+# share compiled once under the device-count flag), which reports each one's outcome by name.
+SHARDED = """
 init, run = make_train(cfg, env)
 today, _ = jax.jit(run)(jax.jit(init)(key))
 one = D.make_sharded_train(cfg, env, D.make_mesh(1))
@@ -179,23 +174,16 @@ rep = jax.sharding.NamedSharding(mesh, jax.sharding.PartitionSpec())
 dat = jax.sharding.NamedSharding(mesh, jax.sharding.PartitionSpec("data"))
 sharded = jax.jit(upd, in_shardings=(rep, dat), out_shardings=rep)(nets, batch)
 assert_close(single, sharded, rtol=1e-5, atol=1e-6)
-print("OK")
-""")
-    assert "OK" in out
+"""
 
-
-def test_checkpoints_move_between_device_counts(tmp_path):
-    """Saved on 2 devices, restored on 1 (and 1 -> 2): same values, the target mesh's shardings,
-    and the restored state trains on. 2->1 then continues exactly like the 2-device run would
-    (its single-device reference, sample_shards=2)."""
-    out = _python(PRELUDE + f"""
+MOVES = """
 from mjx_assembly.train.checkpoint import Checkpointer
 two = D.make_sharded_train(cfg, env, D.make_mesh(2))
 one = D.make_sharded_train(cfg, env, D.make_mesh(1))
 ref = D.make_sharded_train(cfg, env, D.make_mesh(1), sample_shards=2)
 s2, _ = two.run_chunk(two.init(key))
-c = Checkpointer({str(tmp_path / 'from2')!r}, 1, 2); c.save(1, s2, {{}}, {{"chunk": 1}}); c.close()
-c = Checkpointer({str(tmp_path / 'from2')!r}, 1, 2)
+c = Checkpointer(FROM2, 1, 2); c.save(1, s2, {}, {"chunk": 1}); c.close()
+c = Checkpointer(FROM2, 1, 2)
 r1, _, meta = c.restore(ref.abstract_state()); c.close()
 assert meta["chunk"] == 1
 assert_close(r1, s2, rtol=0, atol=0)
@@ -205,17 +193,51 @@ b, _ = ref.run_chunk(ref.place(r1))
 assert_close(a, b, rtol=1e-5, atol=1e-6)
 
 s1, _ = one.run_chunk(one.init(key))
-c = Checkpointer({str(tmp_path / 'from1')!r}, 1, 2); c.save(1, s1, {{}}, {{"chunk": 1}}); c.close()
-c = Checkpointer({str(tmp_path / 'from1')!r}, 1, 2)
+c = Checkpointer(FROM1, 1, 2); c.save(1, s1, {}, {"chunk": 1}); c.close()
+c = Checkpointer(FROM1, 1, 2)
 r2, _, _ = c.restore(two.abstract_state()); c.close()
 assert_close(r2, s1, rtol=0, atol=0)
 assert r2.replay.data.obs.sharding.spec == jax.sharding.PartitionSpec(None, "data")
 assert r2.replay.data.obs.sharding.num_devices == 2
 r2, _ = two.run_chunk(two.place(r2))
 assert int(r2.counters.chunks) == 2
-print("OK")
-""")
-    assert "OK" in out
+"""
+
+RUN_CHECKS = """
+import traceback
+for name, code in CHECKS.items():
+    try:
+        exec(code, dict(globals()))
+        print(f"CHECK {name} OK", flush=True)
+    except BaseException:
+        print(f"CHECK {name} FAILED\\n" + traceback.format_exc(), flush=True)
+"""
+
+
+@pytest.fixture(scope="module")
+def two_devices(tmp_path_factory) -> str:
+    """The output of one 2-device subprocess that ran SHARDED and MOVES."""
+    tmp = tmp_path_factory.mktemp("two_devices")
+    checks = {"sharded": SHARDED,
+              "moves": MOVES.replace("FROM2", repr(str(tmp / "from2"))).replace("FROM1", repr(str(tmp / "from1")))}
+    return _python(PRELUDE + f"CHECKS = {checks!r}\n" + RUN_CHECKS)
+
+
+def test_sharded_chunk_equals_single_device_on_the_same_global_batch(two_devices):
+    """(1) On a 1-device mesh the sharded path is today's jit(run_chunk), bit for bit. (2) A chunk on
+    2 devices (each samples half of every batch from its own env shard; XLA all-reduces the
+    gradients) equals the same chunk on 1 device fed the same global batches (sample_shards=2):
+    params, optimizer states, replay, env states all close after 6 vector steps with 6 updates.
+    (3) A single update on a batch sharded over 2 devices equals the unsharded update, and the
+    compiled chunk all-reduces and never all-gathers the replay."""
+    assert "CHECK sharded OK" in two_devices, two_devices
+
+
+def test_checkpoints_move_between_device_counts(two_devices):
+    """Saved on 2 devices, restored on 1 (and 1 -> 2): same values, the target mesh's shardings,
+    and the restored state trains on. 2->1 then continues exactly like the 2-device run would
+    (its single-device reference, sample_shards=2)."""
+    assert "CHECK moves OK" in two_devices, two_devices
 
 
 def test_train_cli_on_2_devices_then_resume_on_1(tmp_path):

@@ -27,7 +27,7 @@ def mjx_env():
 
 @pytest.fixture(scope="module")
 def mjx_step(mjx_env):
-    return jax.jit(jax.vmap(mjx_env.step))
+    return jax.jit(jax.vmap(mjx_env.step), compiler_options=mjx_env.compiler_options)
 
 
 def _aligned_qpos(env, depth):
@@ -155,7 +155,7 @@ def test_mjx_step_matches_c_mujoco_in_contact(mjx_env):
     mujoco.mj_forward(model, data)
     mx = mjx.put_model(model, impl="jax")
     dx = mjx.put_data(model, data)
-    step = jax.jit(mjx.step)
+    step = jax.jit(mjx.step, compiler_options=mjx_env.compiler_options)
     for _ in range(mjx_env.config.substeps):
         mujoco.mj_step(model, data)
         dx = step(mx, dx)
@@ -164,16 +164,26 @@ def test_mjx_step_matches_c_mujoco_in_contact(mjx_env):
     np.testing.assert_allclose(np.asarray(dx.qpos), data.qpos, atol=5e-5)
     tip = model.site("shaft_tip").id
     # Jitted: MJX op by op takes ~45 s on a CPU for this one call.
-    assert np.linalg.norm(np.asarray(jax.jit(mjx.kinematics)(mx, dx).site_xpos[tip]) - data.site_xpos[tip]) < 2e-5
+    kinematics_x = jax.jit(mjx.kinematics, compiler_options=mjx_env.compiler_options)
+    assert np.linalg.norm(np.asarray(kinematics_x(mx, dx).site_xpos[tip]) - data.site_xpos[tip]) < 2e-5
     np.testing.assert_allclose(np.asarray(dx.qvel), data.qvel, atol=5e-3)
     force_c, force_x = data.sensordata[:3], np.asarray(dx.sensordata[:3])
     assert np.linalg.norm(force_c) > 5.0  # really in contact
     np.testing.assert_allclose(force_x, force_c, rtol=0.1, atol=0.5)
 
 
+def test_mjx_programs_on_a_cpu_ask_for_the_older_fusion_emitters(mjx_env, kin_env):
+    """On a CPU the MJX env's programs compile with the older XLA fusion emitters (several times
+    faster there: benchmarks/cpu_emitters.py); the toy's keep XLA's defaults. The contact test
+    below compares MJX compiled this way with C MuJoCo."""
+    assert jax.default_backend() == "cpu"
+    assert mjx_env.compiler_options == {"xla_cpu_use_fusion_emitters": False}
+    assert kin_env.compiler_options is None
+
+
 def test_free_motion_at_full_speed_is_no_collision(mjx_env, mjx_step):
     """Full joint speed (3° per step on all joints) with gravity, including a reversal."""
-    reset = jax.jit(jax.vmap(mjx_env.reset))
+    reset = jax.jit(jax.vmap(mjx_env.reset), compiler_options=mjx_env.compiler_options)
     state = reset(jax.random.split(jax.random.PRNGKey(0), 2))
     actions = [jnp.ones((2, 6))] * 4 + [-jnp.ones((2, 6))] * 4
     for action in actions:
@@ -186,7 +196,7 @@ def test_free_motion_at_full_speed_is_no_collision(mjx_env, mjx_step):
 
 
 def test_physics_blow_up_ends_only_that_episode(mjx_env, mjx_step):
-    reset = jax.jit(jax.vmap(mjx_env.reset))
+    reset = jax.jit(jax.vmap(mjx_env.reset), compiler_options=mjx_env.compiler_options)
     state = reset(jax.random.split(jax.random.PRNGKey(1), 2))
     poisoned = state.data.replace(qvel=state.data.qvel.at[0, 2].set(jnp.nan))
     state = state.replace(data=poisoned)

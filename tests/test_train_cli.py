@@ -93,10 +93,17 @@ RESUMED = TINY + ["--algo", "maddpg", "--seed", "3", "--actor-average-rate", "0.
 
 
 def test_stop_and_resume_matches_straight_run(tmp_path, jax_cache):
+    """Two chunks, then a row of a chunk that was never checkpointed (what a kill after chunk 3
+    leaves with its checkpoint at 2), then --resume to chunk 4: the extra row is dropped, and the
+    rows and the learner state equal those of a straight 4-chunk run bit for bit."""
     straight, split = str(tmp_path / "straight"), str(tmp_path / "split")
     for args in (["--out", straight, "--max-chunks", "4"], ["--out", split, "--max-chunks", "2"]):
         proc = _run(RESUMED + args, jax_cache)
         assert proc.returncode == 0, proc.stderr[-3000:]
+    with open(os.path.join(split, "metrics.jsonl")) as f:
+        last = json.loads(f.readlines()[-1])
+    with open(os.path.join(split, "metrics.jsonl"), "a") as f:
+        f.write(json.dumps({**last, "chunk": 3}) + "\n")
     proc = _run(["--out", split, "--resume", "--max-chunks", "4", "--no-progress", "--no-tensorboard"],
                 jax_cache)
     assert proc.returncode == 0, proc.stderr[-3000:]
@@ -114,23 +121,6 @@ def test_stop_and_resume_matches_straight_run(tmp_path, jax_cache):
 
     assert [r["chunk"] for r in rows(split)] == [1, 2, 3, 4]
     assert rows(split) == rows(straight)
-
-
-def test_resume_after_kill_drops_rows_past_the_checkpoint(tmp_path, jax_cache):
-    """A run killed after chunk 3 (checkpoint at 2) resumes from 2 without duplicate rows."""
-    out = str(tmp_path / "run")
-    proc = _run(RESUMED + ["--out", out, "--max-chunks", "2"], jax_cache)
-    assert proc.returncode == 0, proc.stderr[-3000:]
-    with open(os.path.join(out, "metrics.jsonl")) as f:
-        last = json.loads(f.readlines()[-1])
-    with open(os.path.join(out, "metrics.jsonl"), "a") as f:  # a chunk that was never checkpointed
-        f.write(json.dumps({**last, "chunk": 3}) + "\n")
-    proc = _run(["--out", out, "--resume", "--max-chunks", "3", "--no-progress", "--no-tensorboard"],
-                jax_cache)
-    assert proc.returncode == 0, proc.stderr[-3000:]
-    with open(os.path.join(out, "metrics.jsonl")) as f:
-        chunks = [json.loads(l)["chunk"] for l in f]
-    assert chunks == [1, 2, 3]
 
 
 def test_max_seconds_stops_after_a_chunk_with_a_checkpoint(tmp_path, jax_cache):

@@ -2,6 +2,7 @@
 observation, friction and servo randomization, the admittance and chamfer options, the search
 baseline and eval.py's pose-error flags."""
 
+import functools
 import json
 import math
 import os
@@ -80,7 +81,7 @@ def _expert_rollout(env, steps, pose_error=None, n=3):
     policy = make_expert(env)
     kw = {} if pose_error is None else {"pose_error": pose_error}
 
-    @jax.jit
+    @functools.partial(jax.jit, compiler_options=env.compiler_options)
     def run(keys):
         state = jax.vmap(lambda k: env.reset_with_hole(*env.reset_inputs(k), **kw))(keys)
 
@@ -139,7 +140,7 @@ def _first_outcomes(env, steps, keys=None, act=None):
     keys = jax.random.split(jax.random.PRNGKey(2), 4) if keys is None else keys
     act = jax.vmap(make_expert(env)) if act is None else act
 
-    @jax.jit
+    @functools.partial(jax.jit, compiler_options=env.compiler_options)
     def run(keys):
         def body(state, _):
             state = jax.vmap(env.step)(state, act(state))

@@ -57,6 +57,33 @@ def full_float32(fn):
     return wrapper
 
 
+# XLA's CPU fusion emitters (the default of jaxlib 0.10) compile MJX programs in about 1.4x the time
+# of the older emitters and run them 5-25x slower (benchmarks/RESULTS.md, "MJX on a CPU: the older
+# fusion emitters"), for the same rewards and observations to 1e-9; so programs with MJX physics on
+# a CPU ask for the older ones. The kinematic toy's training chunk ran no faster with them and keeps
+# XLA's defaults (and with them its numbers), as does every GPU program.
+_MJX_CPU_COMPILER_OPTIONS = {"xla_cpu_use_fusion_emitters": False}
+
+
+@functools.cache
+def _cpu_compiler_options_known() -> bool:
+    """Whether this jaxlib takes ``_MJX_CPU_COMPILER_OPTIONS`` (a later one may drop the option)."""
+    try:
+        jax.jit(lambda x: x + 1, compiler_options=_MJX_CPU_COMPILER_OPTIONS).lower(jnp.zeros(())).compile()
+    except Exception:  # noqa: BLE001 - any refusal means: compile with XLA's defaults
+        return False
+    return True
+
+
+def compiler_options(backend: str) -> dict[str, Any] | None:
+    """The XLA options for a program that steps an env of ``backend`` (``jax.jit(...,
+    compiler_options=...)``): the older CPU fusion emitters for MJX on a CPU, else None (XLA's
+    defaults)."""
+    if backend != "mjx" or jax.default_backend() != "cpu" or not _cpu_compiler_options_known():
+        return None
+    return dict(_MJX_CPU_COMPILER_OPTIONS)
+
+
 @struct.dataclass
 class KinematicData:
     """Stand-in for ``mjx.Data`` in the kinematic backend: joints sit exactly at their targets."""
@@ -127,6 +154,11 @@ class AssemblyEnv:
             self._init_data = KinematicData(
                 qpos=jnp.asarray(self._start_qpos), qvel=jnp.zeros(6), mocap_pos=jnp.zeros((1, 3)),
                 mocap_quat=jnp.array([[1.0, 0, 0, 0]]), sensordata=jnp.zeros(6), time=jnp.zeros(()))
+
+    @property
+    def compiler_options(self) -> dict[str, Any] | None:
+        """The XLA options for the programs that step this env (:func:`compiler_options`)."""
+        return compiler_options(self.config.backend)
 
     def _nominal_aligned_qpos(self) -> np.ndarray:
         """Joint angles with the tip aligned ``curriculum_top_height`` above the nominal hole: the

@@ -183,7 +183,9 @@ def make_rollout(env, policy: Policy, chunk_steps: int, record: bool = False):
     def run_chunk(carry, params):
         return jax.lax.scan(lambda c, _: batched_step(c, params), carry, None, length=chunk_steps)
 
-    return jax.jit(jax.vmap(init_one)), jax.jit(run_chunk)
+    options = env.compiler_options
+    return (jax.jit(jax.vmap(init_one), compiler_options=options),
+            jax.jit(run_chunk, compiler_options=options))
 
 
 def rollout(env, policy: Policy, keys: jax.Array, max_steps: int, chunk_steps: int = 25,

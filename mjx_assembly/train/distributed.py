@@ -318,9 +318,10 @@ def make_sharded_train(config, env, mesh: Mesh | None = None, sample_shards: int
     abstract = jax.eval_shape(init, key)
     shardings = state_shardings(abstract, mesh, config.num_envs, config.num_seeds)
     replicated = NamedSharding(mesh, P())
-    init_j = jax.jit(init, in_shardings=replicated, out_shardings=shardings)
+    options = env.compiler_options
+    init_j = jax.jit(init, in_shardings=replicated, out_shardings=shardings, compiler_options=options)
     run_j = jax.jit(run_chunk, in_shardings=(shardings,), out_shardings=(shardings, replicated),
-                    donate_argnums=(0,) if donate else ())
+                    donate_argnums=(0,) if donate else (), compiler_options=options)
     abstract_sh = jax.tree.map(lambda a, s: jax.ShapeDtypeStruct(a.shape, a.dtype, sharding=s),
                                abstract, shardings)
     return ShardedTrain(mesh=mesh, init=init_j, run_chunk=run_j, shardings=shardings,
