@@ -133,23 +133,21 @@ def test_bad_devices_flag_exits_2_with_one_line(flags, text, capsys, tmp_path):
 
 # --- 2 devices (subprocesses) ---------------------------------------------------------------------
 
-# The 2-device checks: each runs in turn in one subprocess (one start-up, and the programs they
-# share compiled once under the device-count flag), which reports each one's outcome by name.
+# The 2-device checks: each runs in turn in one subprocess (one start-up, and the trainers they
+# share built and compiled once under the device-count flag), which reports each one's outcome by
+# name.
 SHARDED = """
 init, run = make_train(cfg, env)
 today, _ = jax.jit(run)(jax.jit(init)(key))
-one = D.make_sharded_train(cfg, env, D.make_mesh(1))
 s1, _ = one.run_chunk(one.init(key))
 jax.tree.map(lambda x, y: np.testing.assert_array_equal(np.asarray(x), np.asarray(y)), today, s1)
 
-two = D.make_sharded_train(cfg, env, D.make_mesh(2))
 state = two.init(key)
 assert state.replay.data.obs.sharding.spec == jax.sharding.PartitionSpec(None, "data")
 assert len(state.replay.data.obs.addressable_shards) == 2
 assert state.replay.data.obs.addressable_shards[0].data.shape[1] == 2  # E/2 per device
 s2, m2 = two.run_chunk(state)
 assert int(s2.counters.updates) == 4 * 2  # warm-up: 8 transitions = 2 vector steps
-ref = D.make_sharded_train(cfg, env, D.make_mesh(1), sample_shards=2)
 sr, mr = ref.run_chunk(ref.init(key))
 assert_close(s2, sr, rtol=1e-5, atol=1e-6)
 assert_close(m2, mr, rtol=1e-5, atol=1e-6)
@@ -178,9 +176,6 @@ assert_close(single, sharded, rtol=1e-5, atol=1e-6)
 
 MOVES = """
 from mjx_assembly.train.checkpoint import Checkpointer
-two = D.make_sharded_train(cfg, env, D.make_mesh(2))
-one = D.make_sharded_train(cfg, env, D.make_mesh(1))
-ref = D.make_sharded_train(cfg, env, D.make_mesh(1), sample_shards=2)
 s2, _ = two.run_chunk(two.init(key))
 c = Checkpointer(FROM2, 1, 2); c.save(1, s2, {}, {"chunk": 1}); c.close()
 c = Checkpointer(FROM2, 1, 2)
@@ -203,6 +198,13 @@ r2, _ = two.run_chunk(two.place(r2))
 assert int(r2.counters.chunks) == 2
 """
 
+# The sharded trainers both checks use, built once: the second check runs their compiled programs.
+SETUP = """
+one = D.make_sharded_train(cfg, env, D.make_mesh(1))
+two = D.make_sharded_train(cfg, env, D.make_mesh(2))
+ref = D.make_sharded_train(cfg, env, D.make_mesh(1), sample_shards=2)
+"""
+
 RUN_CHECKS = """
 import traceback
 for name, code in CHECKS.items():
@@ -220,7 +222,7 @@ def two_devices(tmp_path_factory) -> str:
     tmp = tmp_path_factory.mktemp("two_devices")
     checks = {"sharded": SHARDED,
               "moves": MOVES.replace("FROM2", repr(str(tmp / "from2"))).replace("FROM1", repr(str(tmp / "from1")))}
-    return _python(PRELUDE + f"CHECKS = {checks!r}\n" + RUN_CHECKS)
+    return _python(PRELUDE + SETUP + f"CHECKS = {checks!r}\n" + RUN_CHECKS)
 
 
 def test_sharded_chunk_equals_single_device_on_the_same_global_batch(two_devices):
