@@ -299,7 +299,7 @@ SHIPPED = ("dmddpg_square", "dmddpg_round", "dmddpg_square_3seeds", "dmddpg_roun
            "dmddpg_square_gpu_mjx", "dmddpg_square_rl_cpu")
 
 
-# Each MJX evaluation compiles its own rollout (about half a CPU minute), so MJX checks one actor
+# Each MJX evaluation compiles its own rollout (about 20 s on a CPU), so MJX checks one actor
 # per hole and per training backend (the round toy-trained one is the randomized actor below);
 # every shipped actor still runs on the toy above, which shares the observation layout and the
 # action mapping with MJX.
@@ -321,7 +321,7 @@ def test_shipped_policies_still_assemble(name, backend, tmp_path):
     out = tmp_path / "eval"
     path = os.path.join(ROOT, "checkpoints", name)
     seeds = json.load(open(os.path.join(path, "config.json")))["config"]["num_seeds"]
-    # Every seed on the toy; one on MJX, whose compile per seed costs a CPU minute or two.
+    # Every seed on the toy; one on MJX, whose compile per seed costs about 20 s of CPU.
     only_first = ["--seed-index", "0"] if backend == "mjx" and seeds > 1 else []
     assert _eval_py().main(["--checkpoint", path, "--backend", backend, "--trials", "1",
                             "--out", str(out), *only_first]) == 0

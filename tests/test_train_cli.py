@@ -139,8 +139,8 @@ def test_max_seconds_stops_after_a_chunk_with_a_checkpoint(tmp_path, jax_cache):
 
 @pytest.mark.slow
 def test_smoke_real_env_writes_checkpoints_and_metrics(tmp_path):
-    """The real contact-physics env (backend mjx), 2 envs, 3 chunks. Slow: compiling the MJX step
-    inside the chunk takes about two minutes on a 2-core CPU."""
+    """The real contact-physics env (backend mjx), 2 envs, 3 chunks. Slow: train.py compiles the
+    MJX init and chunk in about 40 s on a 2-core CPU."""
     out = str(tmp_path / "mjx")
     args = [a for a in TINY if a not in ("--backend", "kinematic")]
     args[args.index("--steps-per-chunk") + 1] = "4"
