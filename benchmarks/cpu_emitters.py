@@ -82,10 +82,9 @@ def train_chunk(options) -> dict:
     start = time.perf_counter()
     compiled = jax.jit(run_chunk, compiler_options=options).lower(state).compile()
     compile_s = time.perf_counter() - start
-    state, _ = _timed(compiled, state)
-    _, run_s = _timed(compiled, state[0])
+    (state, _), _ = _timed(compiled, state)  # the first call, untimed: warms the chunk up
+    _, run_s = _timed(compiled, state)
     return {"compile_s": round(compile_s, 1), "chunk_s": round(run_s, 2)}
-
 
 
 def main() -> None:
