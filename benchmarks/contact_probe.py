@@ -77,8 +77,10 @@ def main() -> None:
         twist = jnp.concatenate([rot @ jnp.concatenate([move, dz[None]]), jnp.zeros(3)])
         return env.action_of_twist(twist, state.info["target"], pos, rot)
 
-    reset = jax.jit(jax.vmap(lambda k, e: env.reset_with_hole(*env.reset_inputs(k), pose_error=e)))
-    step = jax.jit(jax.vmap(lambda s, a, b, c: env.step(s, policy(s, a, b, c))))
+    reset = jax.jit(jax.vmap(lambda k, e: env.reset_with_hole(*env.reset_inputs(k), pose_error=e)),
+                    compiler_options=env.compiler_options)
+    step = jax.jit(jax.vmap(lambda s, a, b, c: env.step(s, policy(s, a, b, c))),
+                   compiler_options=env.compiler_options)
     t0 = time.time()
     state = reset(jax.random.split(jax.random.PRNGKey(0), n), errors)
     rows = {k: [] for k in ("force", "force_rate", "torque_rate", "done", "collision", "success", "depth",

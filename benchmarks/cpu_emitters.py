@@ -1,7 +1,9 @@
 """MJX programs on a CPU compiled with XLA's default CPU fusion emitters against the older ones
-(``xla_cpu_use_fusion_emitters=False``, what ``AssemblyEnv.compiler_options`` asks for there).
+(``xla_cpu_use_fusion_emitters=False``, what ``AssemblyEnv.compiler_options`` asks for there), and
+the older ones at lower LLVM optimization levels of the CPU backend (1 and 0; the default is 3).
 
     JAX_PLATFORMS=cpu python benchmarks/cpu_emitters.py --envs 2 --steps 30
+    JAX_PLATFORMS=cpu python benchmarks/cpu_emitters.py --variants older_emitters older_emitters_O1
 
 Per variant: the compile time and the run time of ``--steps`` env steps of random actions in one
 jitted ``lax.scan`` (MJX, both holes), of the scripted expert's eval rollout (``evaluate_policy``,
@@ -26,7 +28,11 @@ from mjx_assembly.eval.rollout import compile_rollout, evaluate_policy
 from mjx_assembly.train.config import preset
 from mjx_assembly.train.trainer import make_train
 
-VARIANTS = {"xla_defaults": None, "older_emitters": {"xla_cpu_use_fusion_emitters": False}}
+_OLDER = {"xla_cpu_use_fusion_emitters": False}
+# The LLVM optimization level of XLA's CPU backend (default 3) on top of the older emitters.
+VARIANTS = {"xla_defaults": None, "older_emitters": _OLDER,
+            "older_emitters_O1": {**_OLDER, "xla_backend_optimization_level": 1},
+            "older_emitters_O0": {**_OLDER, "xla_backend_optimization_level": 0}}
 ORIGINAL = assembly.compiler_options
 
 
@@ -92,20 +98,26 @@ def main() -> None:
     p.add_argument("--envs", type=int, default=2)
     p.add_argument("--steps", type=int, default=30)
     p.add_argument("--trials", type=int, default=2)
+    p.add_argument("--variants", nargs="+", choices=tuple(VARIANTS), default=list(VARIANTS),
+                   help="which compiler options to measure; the first is the reference of the bit check")
     args = p.parse_args()
     assert jax.default_backend() == "cpu", "a CPU benchmark: run with JAX_PLATFORMS=cpu"
     finals = {}
-    for name, options in VARIANTS.items():
+    for name in args.variants:
+        options = VARIANTS[name]
         row = {"variant": name, "jax": jax.__version__}
         for task in ("square", "round"):
             row[f"env_loop_{task}"], finals[name, task] = env_loop(task, args.envs, args.steps, options)
         row["expert_eval_square"] = expert_eval("square", args.trials, options)
         row["train_chunk_mjx"] = train_chunk(options)
         print(json.dumps(row), flush=True)
-    for task in ("square", "round"):
-        a, b = finals["xla_defaults", task], finals["older_emitters", task]
-        print(json.dumps({"task": task, "bit_identical": {k: bool(np.array_equal(a[k], b[k])) for k in a},
-                          "max_abs_diff": {k: float(np.abs(a[k] - b[k]).max()) for k in a}}))
+    reference = args.variants[0]
+    for name in args.variants[1:]:
+        for task in ("square", "round"):
+            a, b = finals[reference, task], finals[name, task]
+            print(json.dumps({"task": task, "variant": name, "against": reference,
+                              "bit_identical": {k: bool(np.array_equal(a[k], b[k])) for k in a},
+                              "max_abs_diff": {k: float(np.abs(a[k] - b[k]).max()) for k in a}}))
 
 
 if __name__ == "__main__":

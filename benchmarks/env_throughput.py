@@ -14,6 +14,7 @@ Timing: compile once, warm up once, then the median of ``--repeats`` timed calls
 from __future__ import annotations
 
 import argparse
+import functools
 import json
 import statistics
 import time
@@ -44,9 +45,9 @@ def bench(task: str, num_envs: int, steps: int, repeats: int) -> dict:
     env = make_env(task=task)
     substeps = env.config.substeps
     keys = jax.random.split(jax.random.PRNGKey(0), num_envs)
-    state = jax.jit(jax.vmap(env.reset))(keys)
+    state = jax.jit(jax.vmap(env.reset), compiler_options=env.compiler_options)(keys)
 
-    @jax.jit
+    @functools.partial(jax.jit, compiler_options=env.compiler_options)
     def env_loop(state, key):
         def body(s, k):
             action = jax.random.uniform(k, (num_envs, 6), minval=-1.0, maxval=1.0)
@@ -56,7 +57,7 @@ def bench(task: str, num_envs: int, steps: int, repeats: int) -> dict:
 
     # The raw loops trace full-float32 matmuls like the env (env.full_float32): TF32 physics is
     # faster on a GPU but wrong for this task, so it is no baseline.
-    @jax.jit
+    @functools.partial(jax.jit, compiler_options=env.compiler_options)
     @full_float32
     def raw_loop(data):
         def body(d, _):
@@ -66,7 +67,7 @@ def bench(task: str, num_envs: int, steps: int, repeats: int) -> dict:
 
     lower, upper = env.joint_range[:, 0], env.joint_range[:, 1]
 
-    @jax.jit
+    @functools.partial(jax.jit, compiler_options=env.compiler_options)
     @full_float32
     def raw_moving_loop(data, target, key):
         def env_step(carry, k):

@@ -52,7 +52,7 @@ def rollout(env, policy, actor_params, difficulty: float, trials: int, steps: in
         return state.info["start_level"], outcome, s.metrics, acts[-20:].mean(axis=0)
 
     keys = jax.random.split(jax.random.PRNGKey(seed), trials)
-    return jax.device_get(jax.jit(jax.vmap(one))(keys))
+    return jax.device_get(jax.jit(jax.vmap(one), compiler_options=env.compiler_options)(keys))
 
 
 def summarize(level, outcome, m, act, bands):
@@ -93,8 +93,8 @@ def main() -> None:
         with open(args.actor, "rb") as f:
             actor_params = pickle.load(f)
     else:
-        state = jax.jit(init)(seed_key(config))
-        run_chunk = jax.jit(run_chunk)
+        state = jax.jit(init, compiler_options=env.compiler_options)(seed_key(config))
+        run_chunk = jax.jit(run_chunk, compiler_options=env.compiler_options)
         t0 = time.time()
         for chunk in range(args.chunks):
             state, metrics = run_chunk(state)

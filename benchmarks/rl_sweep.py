@@ -50,8 +50,8 @@ def run_variant(preset_name: str, settings: dict, chunks: int, seconds: float, r
     env = make_env(config.env)
     init, run_chunk = make_train(config, env)
     t0 = time.time()
-    state = jax.jit(init)(seed_key(config))
-    compiled = jax.jit(run_chunk).lower(state).compile()
+    state = jax.jit(init, compiler_options=env.compiler_options)(seed_key(config))
+    compiled = jax.jit(run_chunk, compiler_options=env.compiler_options).lower(state).compile()
     compile_s = time.time() - t0
     os.makedirs(run_dir, exist_ok=True)
     with open(os.path.join(run_dir, "config.json"), "w") as f:

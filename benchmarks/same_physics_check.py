@@ -23,11 +23,13 @@ def main() -> None:
     parser.add_argument("--task", choices=("square", "round"), default="square")
     args = parser.parse_args()
     env = make_env(task=args.task)
-    state = jax.jit(jax.vmap(env.reset))(jax.random.split(jax.random.PRNGKey(0), args.envs))
+    reset = jax.jit(jax.vmap(env.reset), compiler_options=env.compiler_options)
+    state = reset(jax.random.split(jax.random.PRNGKey(0), args.envs))
     data, target = state.data, state.info["target"]
     lower, upper = env.joint_range[:, 0], env.joint_range[:, 1]
-    step = jax.jit(jax.vmap(env.step))
-    physics = jax.jit(jax.vmap(full_float32(lambda d, a, b: env._physics(d, a, b)[0])))
+    step = jax.jit(jax.vmap(env.step), compiler_options=env.compiler_options)
+    physics = jax.jit(jax.vmap(full_float32(lambda d, a, b: env._physics(d, a, b)[0])),
+                      compiler_options=env.compiler_options)
     worst = 0.0
     for key in jax.random.split(jax.random.PRNGKey(1), args.steps):  # env_throughput's actions
         action = jax.random.uniform(key, (args.envs, 6), minval=-1.0, maxval=1.0)

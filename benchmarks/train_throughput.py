@@ -45,9 +45,11 @@ def env_alone(env, num_envs: int, steps: int, repeats: int) -> tuple[float, floa
 
         return jax.lax.scan(body, (state, key), None, length=steps)[0]
 
-    state = jax.jit(jax.vmap(env.reset))(jax.random.split(jax.random.PRNGKey(0), num_envs))
+    reset = jax.jit(jax.vmap(env.reset), compiler_options=env.compiler_options)
+    state = reset(jax.random.split(jax.random.PRNGKey(0), num_envs))
     t = time.time()
-    compiled = jax.jit(run).lower((state, jax.random.PRNGKey(1))).compile()
+    compiled = jax.jit(run, compiler_options=env.compiler_options).lower(
+        (state, jax.random.PRNGKey(1))).compile()
     compile_s = time.time() - t
     carry = jax.block_until_ready(compiled((state, jax.random.PRNGKey(1))))  # warm
     t = time.time()
@@ -61,9 +63,9 @@ def training(config, env, repeats: int):
     """(compile seconds, env steps per second, updates per second, learner state) of training
     chunks past warm-up."""
     init, run_chunk = make_train(config, env)
-    state = jax.jit(init)(jax.random.PRNGKey(0))
+    state = jax.jit(init, compiler_options=env.compiler_options)(jax.random.PRNGKey(0))
     t = time.time()
-    compiled = jax.jit(run_chunk).lower(state).compile()
+    compiled = jax.jit(run_chunk, compiler_options=env.compiler_options).lower(state).compile()
     compile_s = time.time() - t
     # Run past the random-action warm-up so that every timed step also updates.
     while int(jax.device_get(state.counters.vector_steps).min()) <= config.warmup_vector_steps:

@@ -4,6 +4,8 @@ import tempfile
 
 import pytest
 
+import xla_levels
+
 # CPU-only test suite; keep XLA from grabbing every core of a shared 2-core machine twice over.
 os.environ.setdefault("JAX_PLATFORMS", "cpu")
 
@@ -19,6 +21,11 @@ if _OWN_CACHE:
 os.environ.setdefault("JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS", "0")
 os.environ.setdefault("JAX_PERSISTENT_CACHE_MIN_ENTRY_SIZE_BYTES", "0")
 
+# XLA's CPU backend at the LLVM optimization level that compiles fastest (xla_levels.py); a level
+# already in XLA_FLAGS (a developer's own) is kept. Inherited by the subprocesses.
+if "xla_backend_optimization_level" not in os.environ.get("XLA_FLAGS", ""):
+    os.environ["XLA_FLAGS"] = xla_levels.with_level(os.environ.get("XLA_FLAGS", ""), xla_levels.COMPILE_BOUND)
+
 
 @pytest.fixture(scope="session")
 def jax_cache() -> str:
@@ -31,14 +38,14 @@ def pytest_sessionfinish(session, exitstatus):
         shutil.rmtree(os.environ["JAX_COMPILATION_CACHE_DIR"], ignore_errors=True)
 
 
-# The files that take over half a minute, longest first (30 s to 5.5 min each by `--durations=0` on
-# the 2-core machine, mostly MJX compiles and train.py runs), the short ones after them: the two
+# The files that take over 15 s, longest first (20 s to 3.5 min each by `--durations=0` on the
+# 2-core machine, mostly MJX compiles and train.py runs), the short ones after them: the two
 # workers take whole files in this order, and the short ones then fill the gaps instead of one long
 # file running alone at the end. Within a file the order stays as written.
-_LONG_FILES = ("test_evaluation.py", "test_faults.py", "test_train_cli.py", "test_uncertainty.py",
-               "test_first_hour.py", "test_distributed.py", "test_curriculum.py", "test_training.py",
-               "test_expert.py", "test_env.py", "test_guidance.py", "test_learning.py",
-               "test_algorithms.py", "test_view.py", "test_hole_poses.py")
+_LONG_FILES = ("test_evaluation.py", "test_faults.py", "test_first_hour.py", "test_training.py",
+               "test_distributed.py", "test_train_cli.py", "test_uncertainty.py", "test_expert.py",
+               "test_curriculum.py", "test_env.py", "test_learning.py", "test_guidance.py",
+               "test_algorithms.py", "test_view.py", "test_scene.py")
 
 
 def pytest_collection_modifyitems(session, config, items):

@@ -12,6 +12,7 @@ import sys
 
 import pytest
 
+import xla_levels
 from mjx_assembly import console, make_env
 from mjx_assembly._quiet import quiet_mjx_import
 from mjx_assembly.agents.config import AgentConfig
@@ -29,9 +30,9 @@ ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 sys.path.insert(0, ROOT)
 
 
-def _run(args: list[str], timeout: int = 300, **env) -> subprocess.CompletedProcess:
+def _run(args: list[str], timeout: int = 300, base_env: dict | None = None) -> subprocess.CompletedProcess:
     return subprocess.run([sys.executable, *args], cwd=ROOT, capture_output=True, text=True,
-                          timeout=timeout, env={**os.environ, "PYTHONPATH": ROOT, **env})
+                          timeout=timeout, env={**(base_env or os.environ), "PYTHONPATH": ROOT})
 
 
 # --- clean output ------------------------------------------------------------------------------
@@ -176,7 +177,7 @@ def test_python_train_py_on_a_cpu_assembles(tmp_path):
     test). With joint actions the same budget never entered the hole (0/32, hovering at the
     stand-off; benchmarks/LEVERS_CPU.md), so a regression in a lever shows here."""
     out = str(tmp_path / "first")
-    proc = _run(["train.py", "--out", out, "--no-progress"], timeout=900)
+    proc = _run(["train.py", "--out", out, "--no-progress"], timeout=900, base_env=xla_levels.run_bound_env())
     assert proc.returncode == 0, proc.stderr[-3000:]
     lines = proc.stdout.strip().splitlines()
     assert "compiling the training chunk" in proc.stdout

@@ -17,6 +17,7 @@ import os
 import numpy as np
 import pytest
 
+import xla_levels
 from test_train_cli import _run
 
 
@@ -24,7 +25,7 @@ from test_train_cli import _run
 def test_cpu_rl_learns_the_first_rung_from_reward_alone(tmp_path):
     out = str(tmp_path / "rl")
     proc = _run(["--preset", "cpu_rl", "--max-chunks", "10", "--out", out, "--no-progress",
-                 "--no-tensorboard"], timeout=900)
+                 "--no-tensorboard"], timeout=900, base_env=xla_levels.run_bound_env())
     assert proc.returncode == 0, proc.stderr[-3000:]
     with open(os.path.join(out, "config.json")) as f:
         config = json.load(f)["config"]

@@ -26,8 +26,8 @@ TINY = ["--backend", "kinematic", "--num-envs", "2", "--steps-per-chunk", "8", "
         "--no-progress", "--no-tensorboard"]
 
 
-def _run(args, cache=None, timeout=600):
-    env = dict(os.environ)
+def _run(args, cache=None, timeout=600, base_env=None):
+    env = dict(os.environ if base_env is None else base_env)
     if cache:
         env.update(JAX_COMPILATION_CACHE_DIR=cache, JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS="0",
                    JAX_PERSISTENT_CACHE_MIN_ENTRY_SIZE_BYTES="0")
