@@ -21,10 +21,9 @@ if _OWN_CACHE:
 os.environ.setdefault("JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS", "0")
 os.environ.setdefault("JAX_PERSISTENT_CACHE_MIN_ENTRY_SIZE_BYTES", "0")
 
-# XLA's CPU backend at the LLVM optimization level that compiles fastest (xla_levels.py); a level
-# already in XLA_FLAGS (a developer's own) is kept. Inherited by the subprocesses.
-if "xla_backend_optimization_level" not in os.environ.get("XLA_FLAGS", ""):
-    os.environ["XLA_FLAGS"] = xla_levels.with_level(os.environ.get("XLA_FLAGS", ""), xla_levels.COMPILE_BOUND)
+# XLA's CPU backend at the LLVM optimization level that compiles fastest (xla_levels.py), before
+# jax is imported; inherited by the subprocesses.
+xla_levels.set_suite_level(os.environ)
 
 
 @pytest.fixture(scope="session")

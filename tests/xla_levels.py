@@ -26,8 +26,19 @@ def with_level(xla_flags: str, level: int) -> str:
     return " ".join([*rest, f"{_FLAG}={level}"])
 
 
-def run_bound_env(env: dict | None = None) -> dict:
-    """A copy of ``env`` (default ``os.environ``) for a subprocess that trains for long."""
-    env = dict(os.environ if env is None else env)
-    env["XLA_FLAGS"] = with_level(env.get("XLA_FLAGS", ""), RUN_BOUND)
+def set_suite_level(environ: dict) -> None:
+    """Put the suite's level into ``environ["XLA_FLAGS"]`` unless it names a level already (a
+    developer's own, which is kept)."""
+    flags = environ.get("XLA_FLAGS", "")
+    if _FLAG not in flags:
+        environ["XLA_FLAGS"] = with_level(flags, COMPILE_BOUND)
+
+
+def run_bound_env() -> dict:
+    """A copy of ``os.environ`` for a subprocess that trains for long: the suite's level raised to
+    ``RUN_BOUND``, a developer's own level kept."""
+    env = dict(os.environ)
+    flags = env.get("XLA_FLAGS", "")
+    if f"{_FLAG}={COMPILE_BOUND}" in flags.split():
+        env["XLA_FLAGS"] = with_level(flags, RUN_BOUND)
     return env
