@@ -4,6 +4,9 @@
 #   bash benchmarks/gpu_rl.sh sweep   VARIANT...   # variants of gpu_rl on the toy, side by side
 #   bash benchmarks/gpu_rl.sh learn              # train.py --preset gpu_rl, export, eval on MJX
 #   bash benchmarks/gpu_rl.sh learn_par          # the same, one train.py process per task and seed
+#   bash benchmarks/gpu_rl.sh ppo                # brax's PPO on the gpu_rl env (benchmarks/brax_ppo.py),
+#                                                # one process per task and seed; needs the ppo extra
+#                                                # (wheels: brax, jaxopt, ml_collections, pyyaml)
 # SECONDS_EACH, CHUNKS, BACKEND, TASK, TASKS, SEEDS, LEARN_SECONDS, TRIALS, EXTRA, VARIANT come from the
 # environment; MEM_TOTAL (default 0.9) is the share of GPU memory the sweep's processes split, so that
 # a learn stage can run beside a sweep with XLA_PYTHON_CLIENT_MEM_FRACTION set to the rest.
@@ -94,6 +97,25 @@ case "$stage" in
     for j in "${jobs[@]}"; do
       job "$j"
       echo "eval $task seed $s"; grep -v "^Failed to import" "$OUT/eval_${task}_s$s.log" | grep "succeeded\|rror"
+    done
+    ;;
+  ppo)
+    # The peer of issue 14 goal 7: PPO on the same env, reward only, its last policy on MJX.
+    jobs=(); for task in ${TASKS:-square}; do
+      for s in $(seq 0 $(( ${SEEDS:-1} - 1 ))); do jobs+=("$task:$s"); done
+    done
+    frac=$(python -c "print(round(${MEM_TOTAL:-0.9} / ${#jobs[@]}, 3))")
+    for j in "${jobs[@]}"; do
+      task=${j%%:*}; s=${j##*:}
+      XLA_PYTHON_CLIENT_MEM_FRACTION=$frac timeout $(( ${LEARN_SECONDS:-240} + ${EVAL_SECONDS:-200} )) \
+        python benchmarks/brax_ppo.py --preset gpu_rl --backend ${BACKEND:-kinematic} --task $task \
+        --seed $s --seconds ${LEARN_SECONDS:-240} --num-envs ${NUM_ENVS:-4096} --trials ${TRIALS:-256} \
+        --out "$OUT/ppo_${task}_s$s" ${EXTRA:-} > "$OUT/ppo_${task}_s$s.log" 2>&1 &
+    done
+    wait
+    for j in "${jobs[@]}"; do
+      task=${j%%:*}; s=${j##*:}
+      echo "ppo $task seed $s:"; grep -h "brax_ppo:\|rror" "$OUT/ppo_${task}_s$s.log" | tail -n 14
     done
     ;;
 esac

@@ -56,6 +56,18 @@ def _per(count: jax.Array) -> Callable[[jax.Array], jax.Array]:
     return lambda v: jnp.where(count > 0, v / jnp.maximum(count, 1), jnp.nan)
 
 
+def next_difficulty(difficulty: jax.Array, finished: jax.Array, successes: jax.Array,
+                    config: TrainConfig) -> jax.Array:
+    """The start-state curriculum's difficulty after one chunk in which ``finished`` curriculum
+    episodes (paper starts left out) ended, ``successes`` of them assembled: up by
+    ``curriculum_step`` at a rate of ``curriculum_promote`` or more, down below
+    ``curriculum_demote``, unchanged with fewer than ``curriculum_min_episodes`` episodes."""
+    rate = successes / jnp.maximum(finished, 1)
+    step = config.curriculum_step * (finished >= config.curriculum_min_episodes)
+    return jnp.clip(difficulty + step * ((rate >= config.curriculum_promote).astype(jnp.float32)
+                                         - (rate < config.curriculum_demote)), 0.0, 1.0)
+
+
 def _outcome_keys(env_metrics: dict) -> list[str]:
     return [k for k in EPISODE_ENDS if k in env_metrics]
 
@@ -296,10 +308,8 @@ def make_train(config: TrainConfig, env, sample_fn: Callable = replay.sample
         """Move the start-state difficulty by this chunk's curriculum success (on the device)."""
         finished = total["curriculum_finished"]
         rate = total["curriculum_success_sum"] / jnp.maximum(finished, 1)
-        step = config.curriculum_step * (finished >= config.curriculum_min_episodes)
-        difficulty = ls.env_state.info["difficulty"]
-        difficulty = jnp.clip(difficulty + step * ((rate >= config.curriculum_promote).astype(jnp.float32)
-                                                   - (rate < config.curriculum_demote)), 0.0, 1.0)
+        difficulty = next_difficulty(ls.env_state.info["difficulty"], finished,
+                                     total["curriculum_success_sum"], config)
         info = {**ls.env_state.info, "difficulty": difficulty}
         ls = ls._replace(env_state=ls.env_state.replace(info=info))
         out = {**out, "curriculum_difficulty": jnp.mean(difficulty),
