@@ -11,6 +11,9 @@ step (the actor parameters are an argument of the compiled program).
 With ``--window W`` each row's actor is the uniform average of the weights of the W saved steps up
 to it (rows start at the W-th step): what a slow average of the actor (``actor_average_rate``) would
 have given a run trained without one.
+
+``--seed`` and ``--env`` are eval.py's: with a pose set drawn per trial (``--env hole_tilt_axis_range=...``)
+two seeds give two disjoint pose sets, one to choose the checkpoint by and one to report it on.
 """
 
 from __future__ import annotations
@@ -22,6 +25,7 @@ import json
 import jax
 import numpy as np
 
+from mjx_assembly.cli_fields import parse_assignments
 from mjx_assembly.env.assembly import make_env
 from mjx_assembly.eval.config import EvalConfig, eval_env_config
 from mjx_assembly.eval.policies import load_run
@@ -51,6 +55,10 @@ def main() -> None:
     p.add_argument("--every", type=int, default=1, help="evaluate every N-th saved step")
     p.add_argument("--window", type=int, default=1,
                    help="average the actor's weights over this many saved steps (1: each step's own)")
+    p.add_argument("--seed", type=int, default=0,
+                   help="eval.py's --seed: the trials' keys (hole poses where the env draws them)")
+    p.add_argument("--env", action="append", default=[], metavar="FIELD=JSON",
+                   help="an EnvConfig field on top of the experiment's test conditions, as eval.py's --env")
     args = p.parse_args()
 
     steps = checkpoint_steps(f"{args.run_dir}/checkpoints")[::-1][::args.every][::-1]
@@ -58,11 +66,12 @@ def main() -> None:
     if args.window > 1:
         runs = averaged(list(runs), args.window)
     first = next(runs)
-    base = eval_env_config(first.train_config.env, args.experiment).replace(backend=args.backend)
+    base = eval_env_config(first.train_config.env, args.experiment).replace(
+        backend=args.backend, **dict(parse_assignments(p, args.env, "--env")))
     envs = {"paper": make_env(base)}
     if args.start_noise > 0:
         envs["noisy"] = make_env(base.replace(start_noise=args.start_noise))
-    config = EvalConfig(trials=args.trials)
+    config = EvalConfig(trials=args.trials, seed=args.seed)
     compiled = {name: compile_rollout(env, first.policy(), config) for name, env in envs.items()}
     for run in (first, *runs):
         policy = run.policy()
