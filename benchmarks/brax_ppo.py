@@ -44,6 +44,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from mjx_assembly.cli_fields import parse_assignments
 from mjx_assembly.env.assembly import AssemblyEnv, make_env
 from mjx_assembly.eval.config import EvalConfig, eval_env_config
 from mjx_assembly.eval.rollout import ActorPolicy, compile_rollout, evaluate_policy
@@ -206,16 +207,11 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     p.add_argument("--restore", default=None, metavar="DIR",
                    help="evaluate the policy an earlier run saved in DIR (params.pkl) instead of training")
     p.add_argument("--out", required=True)
-    return p.parse_args(argv)
-
-
-def _env_settings(items: list[str]) -> dict:
-    out = {}
-    for item in items:
-        key, _, value = item.partition("=")
-        value = json.loads(value)
-        out[key] = tuple(value) if isinstance(value, list) else value
-    return out
+    args = p.parse_args(argv)
+    # The raw --env items stay in args (result.json records them as given); these are their values.
+    args.env_settings = dict(parse_assignments(p, args.env, "--env"))
+    args.eval_env_settings = dict(parse_assignments(p, args.eval_env, "--eval-env"))
+    return args
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -224,7 +220,7 @@ def main(argv: list[str] | None = None) -> int:
         sys.stderr.write("brax_ppo.py: brax is not installed: pip install -e \".[ppo]\"\n")
         return 2
     t_start = time.time()
-    settings = {"task": args.task, **_env_settings(args.env)}
+    settings = {"task": args.task, **args.env_settings}
     if args.backend:
         settings["backend"] = args.backend
     config = preset(args.preset, **settings)
@@ -304,7 +300,7 @@ def main(argv: list[str] | None = None) -> int:
     evals, rollout_env, compiled = {}, None, None
     for e in (int(x) for x in args.experiments.split(",")):
         cfg = eval_env_config(env_config.replace(backend=args.eval_backend), e).replace(
-            **_env_settings(args.eval_env))
+            **args.eval_env_settings)
         hole_env = make_env(cfg)
         if rollout_env is None:
             rollout_env = hole_env
