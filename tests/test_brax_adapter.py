@@ -5,6 +5,7 @@ without the ``ppo`` extra."""
 from __future__ import annotations
 
 import importlib.util
+import json
 import os
 
 import jax
@@ -12,6 +13,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
+from mjx_assembly.env.assembly import make_env
 from mjx_assembly.train.config import preset
 from mjx_assembly.train.trainer import next_difficulty
 
@@ -35,7 +37,6 @@ def rollouts():
     # episode, so every move shows.
     config = preset("cpu_rl", max_episode_steps=3, steps_per_chunk=3, curriculum_step=0.25,
                     curriculum_min_episodes=1, curriculum_promote=0.0, curriculum_demote=0.0)
-    from mjx_assembly.env.assembly import make_env
     env = make_env(config.env)
     batched = script.Batched(script.Single(env), config)
     keys = jax.random.split(jax.random.PRNGKey(3), NUM_ENVS)
@@ -108,7 +109,6 @@ def test_ppo_trains_and_evaluates_end_to_end(tmp_path):
                       "--value-layers", "16", "--eval-backend", "kinematic", "--experiments", "1",
                       "--trials", "4", "--out", out])
     assert rc == 0
-    import json
     with open(os.path.join(out, "result.json")) as f:
         result = json.load(f)
     assert result["eval"]["1"]["trials"] == 4 and result["env_steps"] >= 2000
