@@ -307,14 +307,13 @@ def make_train(config: TrainConfig, env, sample_fn: Callable = replay.sample
     def _curriculum_update(ls: LearnerState, total: dict, out: dict):
         """Move the start-state difficulty by this chunk's curriculum success (on the device)."""
         finished = total["curriculum_finished"]
-        rate = total["curriculum_success_sum"] / jnp.maximum(finished, 1)
         difficulty = next_difficulty(ls.env_state.info["difficulty"], finished,
                                      total["curriculum_success_sum"], config)
         info = {**ls.env_state.info, "difficulty": difficulty}
         ls = ls._replace(env_state=ls.env_state.replace(info=info))
         out = {**out, "curriculum_difficulty": jnp.mean(difficulty),
                "curriculum_episodes_this_chunk": finished,
-               "curriculum_success_rate": jnp.where(finished > 0, rate, jnp.nan),
+               "curriculum_success_rate": _per(finished)(total["curriculum_success_sum"]),
                "paper_start_episodes_this_chunk": total["paper_finished"],
                "paper_start_success_rate": _per(total["paper_finished"])(total["paper_success_sum"]),
                **{f"{LEVEL_SUCCESS}/{lo:.2f}-{hi:.2f}": _per(total[f"level{i}_finished"])(
