@@ -13,6 +13,7 @@ import pytest
 
 from mjx_assembly import make_env
 from mjx_assembly.commands import train
+from mjx_assembly.eval.policies import load_run
 from mjx_assembly.names import CHUNK_KEYS
 from mjx_assembly.train.checkpoint import Checkpointer
 from mjx_assembly.train.config import TrainConfig
@@ -50,6 +51,7 @@ def _error_lines(stderr: str) -> list[str]:
     (["--frobnicate"], "--frobnicate"),
     (["--resume"], "--resume"),
     (["--max-seconds", "0"], "--max-seconds"),
+    (["--snapshot-every", "-1"], "--snapshot-every"),
 ])
 def test_bad_flag_exits_2_with_one_line(args, name, capsys):
     """In-process (a subprocess per case costs seconds of imports); the exit code is SystemExit's."""
@@ -95,9 +97,12 @@ RESUMED = TINY + ["--algo", "maddpg", "--seed", "3", "--actor-average-rate", "0.
 def test_stop_and_resume_matches_straight_run(tmp_path, jax_cache):
     """Two chunks, then a row of a chunk that was never checkpointed (what a kill after chunk 3
     leaves with its checkpoint at 2), then --resume to chunk 4: the extra row is dropped, and the
-    rows and the learner state equal those of a straight 4-chunk run bit for bit."""
+    rows and the learner state equal those of a straight 4-chunk run bit for bit. The split run
+    keeps actor snapshots every chunk through the resume: each is the evaluated actor (the slow
+    average here) of the straight run's checkpoint of that chunk."""
     straight, split = str(tmp_path / "straight"), str(tmp_path / "split")
-    for args in (["--out", straight, "--max-chunks", "4"], ["--out", split, "--max-chunks", "2"]):
+    for args in (["--out", straight, "--max-chunks", "4"],
+                 ["--out", split, "--max-chunks", "2", "--snapshot-every", "1"]):
         proc = _run(RESUMED + args, jax_cache)
         assert proc.returncode == 0, proc.stderr[-3000:]
     with open(os.path.join(split, "metrics.jsonl")) as f:
@@ -121,6 +126,13 @@ def test_stop_and_resume_matches_straight_run(tmp_path, jax_cache):
 
     assert [r["chunk"] for r in rows(split)] == [1, 2, 3, 4]
     assert rows(split) == rows(straight)
+
+    snapshots = os.path.join(split, "snapshots")
+    assert sorted(map(int, os.listdir(os.path.join(snapshots, "checkpoints")))) == [1, 2, 3, 4]
+    for step in (2, 4):
+        got, want = load_run(snapshots, step), load_run(straight, step)
+        assert got.actor == want.actor == "average"
+        jax.tree.map(np.testing.assert_array_equal, got.actor_params, want.actor_params)
 
 
 def test_max_seconds_stops_after_a_chunk_with_a_checkpoint(tmp_path, jax_cache):

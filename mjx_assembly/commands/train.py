@@ -26,14 +26,15 @@ from mjx_assembly.console import Ticker
 from mjx_assembly.env.assembly import make_env
 from mjx_assembly.configs import ConfigError
 from mjx_assembly.env.config import EnvConfig, experiment_settings
-from mjx_assembly.train.checkpoint import CheckpointError, Checkpointer
+from mjx_assembly.train.checkpoint import CheckpointError, Checkpointer, save_actor
 from mjx_assembly.train.config import (DEFAULT_CPU_OVERRIDES, DEFAULT_CPU_PRESET, PRESETS,
                                        TrainConfig, preset)
 from mjx_assembly.train.distributed import (DistributedError, check_devices, describe, make_mesh,
                                             make_sharded_train, maybe_initialize_distributed)
 from mjx_assembly.train.first_run import outcome_line, startup_line
 from mjx_assembly.train.logs import MetricsWriter, Progress, read_metrics, summary
-from mjx_assembly.train.rundir import RunDirError, TermSignal, claim, read_stored_config, write_json
+from mjx_assembly.train.rundir import (SNAPSHOT_DIR, RunDirError, TermSignal, claim, read_stored_config,
+                                       write_json)
 from mjx_assembly.train.trainer import chunk_row, nonfinite_report, seed_key
 
 # The env fields that keep flags of their own (every other one is --env FIELD=VALUE).
@@ -49,7 +50,7 @@ CONFIG_FLAGS: dict[str, FieldFlag] = {f.flag: f for f in (
     + field_flags(AgentConfig, exclude=("algo",), flagged=_FLAGGED))}
 EXPERIMENTS = (1, 2, 3, 4)
 # Settings that may change when resuming (they do not change what one chunk computes).
-RESUMABLE = {"total_episodes", "checkpoint_every", "keep_checkpoints"}
+RESUMABLE = {"total_episodes", "checkpoint_every", "keep_checkpoints", "snapshot_every"}
 
 
 def _bool(text: str) -> bool:
@@ -201,6 +202,9 @@ def resolve(argv: list[str] | None = None):
 
 def _check_devices(args, config) -> int:
     """The device count of --devices (default all), or a one-line error and exit 2 (no compiling)."""
+    if config.snapshot_every and jax.process_count() > 1:
+        build_parser().error("--snapshot-every: snapshots are written by a single-process run only "
+                             f"(this job has {jax.process_count()} processes)")
     try:
         return check_devices(args.devices, config.num_envs, config.batch_size)
     except DistributedError as e:
@@ -232,6 +236,30 @@ def _restore_intact(ckpt, abstract_state, out: str):
         build_parser().error(f"--resume {out}: {e}; start it over with --overwrite")
 
 
+class Snapshots:
+    """The evaluated actor alone every ``config.snapshot_every`` chunks, every one kept, in
+    ``out/snapshots``: a run directory of its own (the run's config.json, marked as an export of
+    that actor, and ``checkpoints/<chunk>``) that eval.py and benchmarks/checkpoint_sweep.py read."""
+
+    def __init__(self, out: str, config: TrainConfig, config_json: dict):
+        self.every = config.snapshot_every
+        self.average = config.actor_average_rate > 0
+        self.directory = os.path.join(out, SNAPSHOT_DIR)
+        self.last = None
+        if self.every:
+            os.makedirs(self.directory, exist_ok=True)
+            write_json(os.path.join(self.directory, "config.json"), {
+                **config_json, "exported_from": {"run_dir": os.path.normpath(out), "snapshot_every": self.every,
+                                                 "actor": "average" if self.average else "online"}})
+
+    def save(self, chunk: int, state, force: bool = False) -> None:
+        if not self.every or chunk == self.last or not (force or chunk % self.every == 0):
+            return
+        params = state.actor_average if self.average else state.actor.params
+        save_actor(os.path.join(self.directory, "checkpoints"), chunk, params, keep=None)
+        self.last = chunk
+
+
 def main(argv: list[str] | None = None) -> int:
     maybe_initialize_distributed()  # multi-host job (env vars present) only; before any backend use
     args, config, preset_name, out = resolve(argv)
@@ -256,6 +284,7 @@ def main(argv: list[str] | None = None) -> int:
         state = init(key)
         chunk, wall_offset = 0, 0.0
     write_json(os.path.join(out, "config.json"), config_json)
+    snapshots = Snapshots(out, config, config_json)
     with Ticker("train.py: compiling the training chunk (XLA; 10-60 s on a CPU)"):
         compiled = run_chunk.lower(state).compile()
     compile_s = time.time() - t_compile
@@ -303,12 +332,14 @@ def main(argv: list[str] | None = None) -> int:
                 state, row, chunk = last_finite
                 break
             ckpt.save(chunk, state, config_json, {"chunk": chunk, "wall_time": row["wall_time"]})
+            snapshots.save(chunk, state)
             out_of_time = args.max_seconds is not None and time.time() - start >= args.max_seconds
     finally:
         progress.close()
         if row is not None:
             ckpt.save(chunk, state, config_json, {"chunk": chunk, "wall_time": row["wall_time"]},
                       force=True)
+            snapshots.save(chunk, state, force=True)
         ckpt.close()
         writer.close()
         term.uninstall()  # after the save: a SIGTERM during it must not kill it half-way

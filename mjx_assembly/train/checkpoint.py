@@ -306,12 +306,15 @@ def restore_actor(directory: str, step: int, abstract_params: Any, allow_nonfini
     return out["state"]["actor_average"] if average else out["state"]["actor"]["params"]
 
 
-def save_actor(directory: str, step: int, actor_params: Any) -> None:
+def save_actor(directory: str, step: int, actor_params: Any, keep: int | None = 1) -> None:
     """Save the actor's parameters alone as checkpoint ``step`` of ``directory`` (with checksums):
-    what :func:`restore_actor` reads, in kilobytes instead of the whole learner state."""
+    what :func:`restore_actor` reads, in kilobytes instead of the whole learner state. ``keep``:
+    the newest steps left in ``directory`` (None: all of them)."""
     manager = ocp.CheckpointManager(os.path.abspath(directory),
-                                    options=ocp.CheckpointManagerOptions(max_to_keep=1, create=True))
+                                    options=ocp.CheckpointManagerOptions(max_to_keep=keep, create=True))
     tree = {"actor": {"params": jax.tree.map(np.asarray, actor_params)}}
+    if step in manager.all_steps():  # a resumed run recomputes the chunks after its checkpoint
+        manager.delete(step)
     manager.save(step, args=ocp.args.Composite(
         state=ocp.args.StandardSave(tree), meta=ocp.args.JsonSave({"digests": digests(tree)})),
         force=True)

@@ -157,6 +157,13 @@ class TrainConfig:
     keep_checkpoints: int = 3
     """Checkpoints kept on disk (the newest)."""
 
+    snapshot_every: int = 0
+    """Every this many chunks, also save the evaluated actor alone (kilobytes, all of them kept) in
+    ``<out>/snapshots``, a run directory that eval.py, the export and
+    benchmarks/checkpoint_sweep.py read like the run's own: the way to choose a checkpoint on
+    held-out poses when the whole learner state (the replay: ~1.25 GB at the GPU presets) is too
+    large to keep many of. 0: none."""
+
     def __post_init__(self) -> None:
         if not isinstance(self.env, EnvConfig) or not isinstance(self.agent, AgentConfig):
             raise ConfigError("env must be an EnvConfig and agent an AgentConfig")
@@ -167,6 +174,8 @@ class TrainConfig:
                      "replay_capacity", "curriculum_min_episodes"):
             if getattr(self, name) < 1:
                 raise ConfigError(f"{name} must be an integer >= 1, got {getattr(self, name)!r}")
+        if self.snapshot_every < 0:
+            raise ConfigError(f"snapshot_every must be an integer >= 0, got {self.snapshot_every!r}")
         if self.warmup_steps < 0:
             raise ConfigError(f"warmup_steps must be >= 0, got {self.warmup_steps}")
         check_positive(self, "reward_scale", "expert_align_position", "expert_align_angle")

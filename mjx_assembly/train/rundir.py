@@ -16,7 +16,10 @@ import signal
 import threading
 
 LOCK_NAME = ".lock"
-RUN_FILES = ("config.json", "metrics.jsonl", "checkpoints", "checkpoints.damaged", "tensorboard")
+SNAPSHOT_DIR = "snapshots"
+"""Where a run keeps its actor snapshots (``TrainConfig.snapshot_every``): a run directory itself."""
+RUN_FILES = ("config.json", "metrics.jsonl", "checkpoints", "checkpoints.damaged", "tensorboard",
+             SNAPSHOT_DIR)
 """What a train.py run writes into its directory (what ``--overwrite`` removes)."""
 
 
