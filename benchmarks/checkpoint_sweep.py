@@ -14,6 +14,9 @@ have given a run trained without one.
 
 ``--seed`` and ``--env`` are eval.py's: with a pose set drawn per trial (``--env hole_tilt_axis_range=...``)
 two seeds give two disjoint pose sets, one to choose the checkpoint by and one to report it on.
+``--choose`` ends with one more line, ``{"chosen": STEP}``: the step with the most successes (the
+later one on a tie), the one to evaluate on the other seed's poses. A run's snapshots
+(``train.py --snapshot-every N``) are swept as ``RUN/snapshots``.
 """
 
 from __future__ import annotations
@@ -59,6 +62,8 @@ def main() -> None:
                    help="eval.py's --seed: the trials' keys (hole poses where the env draws them)")
     p.add_argument("--env", action="append", default=[], metavar="FIELD=JSON",
                    help="an EnvConfig field on top of the experiment's test conditions, as eval.py's --env")
+    p.add_argument("--choose", action="store_true",
+                   help='end with {"chosen": STEP}, the step of most successes (the later on a tie)')
     args = p.parse_args()
 
     steps = checkpoint_steps(f"{args.run_dir}/checkpoints")[::-1][::args.every][::-1]
@@ -73,12 +78,17 @@ def main() -> None:
         envs["noisy"] = make_env(base.replace(start_noise=args.start_noise))
     config = EvalConfig(trials=args.trials, seed=args.seed)
     compiled = {name: compile_rollout(env, first.policy(), config) for name, env in envs.items()}
+    best = None
     for run in (first, *runs):
         policy = run.policy()
         row = {"step": run.step}
         for name, env in envs.items():
             row[name] = rates(evaluate_policy(env, policy, config, compiled=compiled[name]))
         print(json.dumps(row), flush=True)
+        if best is None or row["paper"]["success"] >= best[0]:
+            best = (row["paper"]["success"], run.step)
+    if args.choose:
+        print(json.dumps({"chosen": best[1]}), flush=True)
 
 
 if __name__ == "__main__":
