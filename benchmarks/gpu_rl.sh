@@ -4,6 +4,9 @@
 #   bash benchmarks/gpu_rl.sh sweep   VARIANT...   # variants of gpu_rl on the toy, side by side
 #   bash benchmarks/gpu_rl.sh learn              # train.py --preset gpu_rl, export, eval on MJX
 #   bash benchmarks/gpu_rl.sh learn_par          # the same, one train.py process per task and seed
+#   bash benchmarks/gpu_rl.sh anywhere           # issue 18 item 7: the hole anywhere, critic layer
+#                                                # norm, actor snapshots; the step chosen on the toy's
+#                                                # eval-seed-8 poses, evaluated on MJX on seed 7's
 #   bash benchmarks/gpu_rl.sh ppo                # brax's PPO on the gpu_rl env (benchmarks/brax_ppo.py),
 #                                                # one process per task and seed; needs the ppo extra
 #                                                # (wheels: brax, jaxopt, ml_collections, pyyaml)
@@ -97,6 +100,52 @@ case "$stage" in
     for j in "${jobs[@]}"; do
       job "$j"
       echo "eval $task seed $s"; grep -v "^Failed to import" "$OUT/eval_${task}_s$s.log" | grep "succeeded\|rror"
+    done
+    ;;
+  anywhere)
+    # The whole pose set of LEVERS_CPU.md (sessions 16-20), one train.py per task and seed. The
+    # checkpoint is chosen on poses of eval seed 8 and reported on those of seed 7, both drawn
+    # independently of training; snapshots (kilobytes each) stand in for the 1.25 GB checkpoints.
+    poses=(--env "hole_pos_range=[0.1,0.1]" --env hole_height_range=0.05 --env hole_tilt=0.34906585
+           --env hole_tilt_range=0.47996554 --env hole_tilt_axis_range=3.14159265 --env hole_yaw_range=0.17453293)
+    sym() { [ "$1" = round ] && echo true || echo false; }
+    jobs=(); for task in ${TASKS:-square round}; do
+      for s in $(seq 0 $(( ${SEEDS:-1} - 1 ))); do jobs+=("$task:$s"); done
+    done
+    frac=$(python -c "print(round(${MEM_TOTAL:-0.9} / ${#jobs[@]}, 3))")
+    for j in "${jobs[@]}"; do
+      task=${j%%:*}; s=${j##*:}; run=runs/any_${task}_s$s
+      XLA_PYTHON_CLIENT_MEM_FRACTION=$frac timeout $(( ${LEARN_SECONDS:-240} + 200 )) python train.py \
+        --preset gpu_rl --backend ${BACKEND:-kinematic} --task $task --seed $s --out $run --overwrite --no-progress \
+        --max-seconds ${LEARN_SECONDS:-240} --critic-layer-norm true --snapshot-every ${SNAPSHOT_EVERY:-5} \
+        --checkpoint-every 100000 --env symmetric_orientation=$(sym $task) --env round_yaw_invariant=true \
+        "${poses[@]}" ${EXTRA:-} > "$OUT/any_${task}_s$s.log" 2>&1 &
+    done
+    wait
+    mkdir -p "$OUT/runs"
+    for j in "${jobs[@]}"; do
+      task=${j%%:*}; s=${j##*:}; run=runs/any_${task}_s$s
+      echo "anywhere $task seed $s:"; grep -v "^Failed to import" "$OUT/any_${task}_s$s.log" | tail -n 3
+      mkdir -p "$OUT/runs/any_${task}_s$s"; cp "$run/config.json" "$run/metrics.jsonl" "$OUT/runs/any_${task}_s$s/"
+      XLA_PYTHON_CLIENT_MEM_FRACTION=${EVAL_MEM_FRACTION:-0.1} python benchmarks/checkpoint_sweep.py \
+        $run/snapshots --trials ${TRIALS:-256} --seed 8 --choose "${poses[@]}" \
+        > "$OUT/runs/any_${task}_s$s/sweep_seed8.jsonl" 2> "$OUT/sweep_${task}_s$s.err" &
+    done
+    wait
+    for j in "${jobs[@]}"; do
+      task=${j%%:*}; s=${j##*:}; run=runs/any_${task}_s$s; d=$OUT/runs/any_${task}_s$s
+      step=$(python -c "import json,sys; print(json.loads(open(sys.argv[1]).readlines()[-1])['chosen'])" \
+             $d/sweep_seed8.jsonl) || { echo "no sweep for $task seed $s"; continue; }
+      python -m mjx_assembly.eval.export $run/snapshots $d/policy --step $step > /dev/null
+      XLA_PYTHON_CLIENT_MEM_FRACTION=${EVAL_MEM_FRACTION:-0.1} timeout ${EVAL_SECONDS:-240} python eval.py \
+        --checkpoint $d/policy --backend mjx --experiment 1 --seed 7 --trials ${TRIALS:-256} "${poses[@]}" \
+        --out $d/policy/eval_mjx_seed7 > "$OUT/eval_any_${task}_s$s.log" 2>&1 &
+    done
+    wait
+    for j in "${jobs[@]}"; do
+      task=${j%%:*}; s=${j##*:}
+      echo "anywhere $task seed $s, chosen $(tail -n 1 $OUT/runs/any_${task}_s$s/sweep_seed8.jsonl), MJX on seed 7:"
+      grep -v "^Failed to import" "$OUT/eval_any_${task}_s$s.log" | grep "succeeded\|rror"
     done
     ;;
   ppo)
