@@ -386,3 +386,25 @@ def test_shipped_reward_only_round_policy_assembles_on_the_toy(tmp_path):
     successes = [sum(r["outcome"] == "success" for r in rows if r["experiment"] == str(e))
                  for e in (1, 2, 3, 4)]
     assert all(n >= 27 for n in successes), successes
+
+
+ANYWHERE = ["--env", "hole_pos_range=[0.1,0.1]", "--env", "hole_height_range=0.05",
+            "--env", "hole_tilt=0.34906585", "--env", "hole_tilt_range=0.47996554",
+            "--env", "hole_tilt_axis_range=3.14159265", "--env", "hole_yaw_range=0.17453293"]
+"""The whole pose set of issue 18 item 7 (the hole tilted towards any side by up to 47.5°, ±5 cm
+of height, ±10° of yaw, ±0.1 m), as the shipped ``_anywhere`` actors were evaluated."""
+
+
+@pytest.mark.parametrize("hole,shipped", [("square", 60), ("round", 61)])
+def test_shipped_anywhere_policies_assemble_the_whole_pose_set(hole, shipped, tmp_path):
+    """The reward-only actors for the hole anywhere (``cpu_rl`` + critic layer norm, the checkpoint
+    chosen on eval seed 8's poses; benchmarks/LEVERS_CPU.md, sessions 20-21) on the 64 toy poses of
+    eval seed 7 they shipped with (60 and 61 of 64; 93.0% and 96.1% of 256 on MJX). The bound
+    leaves four trials to another CPU's rounding; an actor that has lost the set, as the round
+    runs' last checkpoints did (0, 23, 39 of 64), is far below it."""
+    out = tmp_path / "eval"
+    path = os.path.join(ROOT, "checkpoints", f"dmddpg_{hole}_rl_cpu_anywhere")
+    assert _eval_py().main(["--checkpoint", path, "--backend", "kinematic", "--trials", "64",
+                            "--experiment", "1", "--seed", "7", *ANYWHERE, "--out", str(out)]) == 0
+    rows = list(csv.DictReader(open(out / "trials.csv")))
+    assert len(rows) == 64 and sum(r["outcome"] == "success" for r in rows) >= shipped - 4
