@@ -248,9 +248,9 @@ class Snapshots:
         self.last = None
         if self.every:
             os.makedirs(self.directory, exist_ok=True)
-            write_json(os.path.join(self.directory, "config.json"), {
-                **config_json, "exported_from": {"run_dir": os.path.normpath(out), "snapshot_every": self.every,
-                                                 "actor": "average" if self.average else "online"}})
+            marker = {"run_dir": os.path.normpath(out), "snapshot_every": self.every,
+                      "actor": "average" if self.average else "online"}
+            write_json(os.path.join(self.directory, "config.json"), {**config_json, "exported_from": marker})
 
     def save(self, chunk: int, state, force: bool = False) -> None:
         if not self.every or chunk == self.last or not (force or chunk % self.every == 0):
