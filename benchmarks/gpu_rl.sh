@@ -17,6 +17,15 @@ set -u
 OUT=${OUT:-/tmp/out}; mkdir -p "$OUT"
 export PYTHONUNBUFFERED=1 JAX_COMPILATION_CACHE_DIR=$PWD/.jaxcache JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS=1
 stage=$1; shift
+# The per-process stages run one process per "TASK:SEED" of TASKS x 0..SEEDS-1 (defaults given per
+# stage), each with an equal share `frac` of MEM_TOTAL of the GPU memory.
+task_seed_jobs() {  # DEFAULT_TASKS DEFAULT_SEEDS
+  jobs=(); for task in ${TASKS:-$1}; do
+    for s in $(seq 0 $(( ${SEEDS:-$2} - 1 ))); do jobs+=("$task:$s"); done
+  done
+  frac=$(python -c "print(round(${MEM_TOTAL:-0.9} / ${#jobs[@]}, 3))")
+}
+split_job() { task=${1%%:*}; s=${1##*:}; }  # "TASK:SEED" -> task, s
 case "$stage" in
   sweep)
     # One process per variant on the one GPU: the toy's small kernels leave it mostly idle, so
@@ -67,12 +76,8 @@ case "$stage" in
     # One train.py process per (task, seed), side by side on the one GPU: in session 14 three
     # single-seed processes each ran ~4x the chunks per second of one process of three vmapped
     # seeds at 4,096 envs (RESULTS.md), so seeds are processes here, not a vmap axis.
-    backend=${BACKEND:-kinematic}; jobs=()
-    job() { task=${1%%:*}; s=${1##*:}; run=runs/rl_${task}_${backend}_s$s; }  # "TASK:SEED"
-    for task in ${TASKS:-square round}; do
-      for s in $(seq 0 $(( ${SEEDS:-3} - 1 ))); do jobs+=("$task:$s"); done
-    done
-    frac=$(python -c "print(round(${MEM_TOTAL:-0.9} / ${#jobs[@]}, 3))")
+    backend=${BACKEND:-kinematic}; task_seed_jobs "square round" 3
+    job() { split_job "$1"; run=runs/rl_${task}_${backend}_s$s; }
     for j in "${jobs[@]}"; do
       job "$j"
       XLA_PYTHON_CLIENT_MEM_FRACTION=$frac timeout $(( ${LEARN_SECONDS:-240} + 200 )) python train.py \
@@ -109,12 +114,9 @@ case "$stage" in
     poses=(--env "hole_pos_range=[0.1,0.1]" --env hole_height_range=0.05 --env hole_tilt=0.34906585
            --env hole_tilt_range=0.47996554 --env hole_tilt_axis_range=3.14159265 --env hole_yaw_range=0.17453293)
     sym() { [ "$1" = round ] && echo true || echo false; }
-    jobs=(); for task in ${TASKS:-square round}; do
-      for s in $(seq 0 $(( ${SEEDS:-1} - 1 ))); do jobs+=("$task:$s"); done
-    done
-    frac=$(python -c "print(round(${MEM_TOTAL:-0.9} / ${#jobs[@]}, 3))")
+    task_seed_jobs "square round" 1
     for j in "${jobs[@]}"; do
-      task=${j%%:*}; s=${j##*:}; run=runs/any_${task}_s$s
+      split_job "$j"; run=runs/any_${task}_s$s
       XLA_PYTHON_CLIENT_MEM_FRACTION=$frac timeout $(( ${LEARN_SECONDS:-240} + 200 )) python train.py \
         --preset gpu_rl --backend ${BACKEND:-kinematic} --task $task --seed $s --out $run --overwrite --no-progress \
         --max-seconds ${LEARN_SECONDS:-240} --critic-layer-norm true --snapshot-every ${SNAPSHOT_EVERY:-5} \
@@ -124,7 +126,7 @@ case "$stage" in
     wait
     mkdir -p "$OUT/runs"
     for j in "${jobs[@]}"; do
-      task=${j%%:*}; s=${j##*:}; run=runs/any_${task}_s$s
+      split_job "$j"; run=runs/any_${task}_s$s
       echo "anywhere $task seed $s:"; grep -v "^Failed to import" "$OUT/any_${task}_s$s.log" | tail -n 3
       mkdir -p "$OUT/runs/any_${task}_s$s"; cp "$run/config.json" "$run/metrics.jsonl" "$OUT/runs/any_${task}_s$s/"
       XLA_PYTHON_CLIENT_MEM_FRACTION=${EVAL_MEM_FRACTION:-0.1} python benchmarks/checkpoint_sweep.py \
@@ -133,7 +135,7 @@ case "$stage" in
     done
     wait
     for j in "${jobs[@]}"; do
-      task=${j%%:*}; s=${j##*:}; run=runs/any_${task}_s$s; d=$OUT/runs/any_${task}_s$s
+      split_job "$j"; run=runs/any_${task}_s$s; d=$OUT/runs/any_${task}_s$s
       step=$(python -c "import json,sys; print(json.loads(open(sys.argv[1]).readlines()[-1])['chosen'])" \
              $d/sweep_seed8.jsonl) || { echo "no sweep for $task seed $s"; continue; }
       python -m mjx_assembly.eval.export $run/snapshots $d/policy --step $step > /dev/null
@@ -143,19 +145,16 @@ case "$stage" in
     done
     wait
     for j in "${jobs[@]}"; do
-      task=${j%%:*}; s=${j##*:}
+      split_job "$j"
       echo "anywhere $task seed $s, chosen $(tail -n 1 $OUT/runs/any_${task}_s$s/sweep_seed8.jsonl), MJX on seed 7:"
       grep -v "^Failed to import" "$OUT/eval_any_${task}_s$s.log" | grep "succeeded\|rror"
     done
     ;;
   ppo)
     # The peer of issue 14 goal 7: PPO on the same env, reward only, its last policy on MJX.
-    jobs=(); for task in ${TASKS:-square}; do
-      for s in $(seq 0 $(( ${SEEDS:-1} - 1 ))); do jobs+=("$task:$s"); done
-    done
-    frac=$(python -c "print(round(${MEM_TOTAL:-0.9} / ${#jobs[@]}, 3))")
+    task_seed_jobs square 1
     for j in "${jobs[@]}"; do
-      task=${j%%:*}; s=${j##*:}
+      split_job "$j"
       XLA_PYTHON_CLIENT_MEM_FRACTION=$frac timeout $(( ${LEARN_SECONDS:-240} + ${EVAL_SECONDS:-200} )) \
         python benchmarks/brax_ppo.py --preset gpu_rl --backend ${BACKEND:-kinematic} --task $task \
         --seed $s --seconds ${LEARN_SECONDS:-240} --num-envs ${NUM_ENVS:-4096} --trials ${TRIALS:-256} \
@@ -163,7 +162,7 @@ case "$stage" in
     done
     wait
     for j in "${jobs[@]}"; do
-      task=${j%%:*}; s=${j##*:}
+      split_job "$j"
       echo "ppo $task seed $s:"; grep -h "brax_ppo:\|rror" "$OUT/ppo_${task}_s$s.log" | tail -n 14
     done
     ;;
