@@ -57,7 +57,14 @@ def test_panel_and_gif(gl_backend, env, tmp_path):
     path = video.write_video(str(tmp_path / "x.gif"), [frame, np.zeros_like(frame), frame], fps=5)
 
     with Image.open(path) as gif:
-        assert gif.n_frames >= 2 and gif.size == (360, 120)
+        assert gif.n_frames == 3 and gif.size == (360, 120)
+        decoded = []
+        for i in range(3):
+            gif.seek(i)
+            decoded.append(np.asarray(gif.convert("RGB"), dtype=int))
+    # Frames stored as their change from the one before (optimize) still decode whole.
+    assert np.array_equal(decoded[0], decoded[2]) and not decoded[1].any()
+    assert np.abs(decoded[0] - frame).mean() < 8  # only the palette's quantization
 
 
 def test_render_rollouts_of_the_expert(gl_backend, env, tmp_path):
