@@ -113,6 +113,10 @@ case "$stage" in
     # independently of training; snapshots (kilobytes each) stand in for the 1.25 GB checkpoints.
     poses=(--env "hole_pos_range=[0.1,0.1]" --env hole_height_range=0.05 --env hole_tilt=0.34906585
            --env hole_tilt_range=0.47996554 --env hole_tilt_axis_range=3.14159265 --env hole_yaw_range=0.17453293)
+    # Training reaches past the evaluated tilts (20 ± 35°, up to 55°, against 47.5°): on the CPU
+    # the square hole's edge tilts were its failures, and the wider range lifted them (LEVERS_CPU.md,
+    # session 22). TRAIN_TILT_RANGE=0.47996554 trains on the evaluated range itself.
+    train_poses=("${poses[@]/hole_tilt_range=0.47996554/hole_tilt_range=${TRAIN_TILT_RANGE:-0.61086524}}")
     sym() { [ "$1" = round ] && echo true || echo false; }
     task_seed_jobs "square round" 1
     for j in "${jobs[@]}"; do
@@ -121,7 +125,7 @@ case "$stage" in
         --preset gpu_rl --backend ${BACKEND:-kinematic} --task $task --seed $s --out $run --overwrite --no-progress \
         --max-seconds ${LEARN_SECONDS:-240} --critic-layer-norm true --snapshot-every ${SNAPSHOT_EVERY:-5} \
         --checkpoint-every 100000 --env symmetric_orientation=$(sym $task) --env round_yaw_invariant=true \
-        "${poses[@]}" ${EXTRA:-} > "$OUT/any_${task}_s$s.log" 2>&1 &
+        "${train_poses[@]}" ${EXTRA:-} > "$OUT/any_${task}_s$s.log" 2>&1 &
     done
     wait
     mkdir -p "$OUT/runs"
