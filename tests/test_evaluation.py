@@ -395,11 +395,12 @@ ANYWHERE = ["--env", "hole_pos_range=[0.1,0.1]", "--env", "hole_height_range=0.0
 of height, ±10° of yaw, ±0.1 m), as the shipped ``_anywhere`` actors were evaluated."""
 
 
-@pytest.mark.parametrize("hole,shipped", [("square", 60), ("round", 61)])
+@pytest.mark.parametrize("hole,shipped", [("square", 61), ("round", 61)])
 def test_shipped_anywhere_policies_assemble_the_whole_pose_set(hole, shipped, tmp_path):
-    """The reward-only actors for the hole anywhere (``cpu_rl`` + critic layer norm, the checkpoint
-    chosen on eval seed 8's poses; benchmarks/LEVERS_CPU.md, sessions 20-21) on the 64 toy poses of
-    eval seed 7 they shipped with (60 and 61 of 64; 93.0% and 96.1% of 256 on MJX). The bound
+    """The reward-only actors for the hole anywhere (``cpu_rl`` + critic layer norm, the square's
+    trained on tilts up to 55°, the checkpoint chosen on eval seed 8's poses; benchmarks/LEVERS_CPU.md,
+    sessions 20-22) on the 64 toy poses of eval seed 7 they shipped with (61 and 61 of 64; 94.9% and
+    96.1% of 256 on MJX). The bound
     leaves four trials to another CPU's rounding; an actor that has lost the set, as the round
     runs' last checkpoints did (0, 23, 39 of 64), is far below it."""
     out = tmp_path / "eval"
