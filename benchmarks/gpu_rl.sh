@@ -111,17 +111,18 @@ case "$stage" in
     # The whole pose set of LEVERS_CPU.md (sessions 16-20), one train.py per task and seed. The
     # checkpoint is chosen on poses of eval seed 8 and reported on those of seed 7, both drawn
     # independently of training; snapshots (kilobytes each) stand in for the 1.25 GB checkpoints.
+    eval_tilt_range=0.47996554
     poses=(--env "hole_pos_range=[0.1,0.1]" --env hole_height_range=0.05 --env hole_tilt=0.34906585
-           --env hole_tilt_range=0.47996554 --env hole_tilt_axis_range=3.14159265 --env hole_yaw_range=0.17453293)
+           --env hole_tilt_range=$eval_tilt_range --env hole_tilt_axis_range=3.14159265 --env hole_yaw_range=0.17453293)
     # The square hole trains past the evaluated tilts (20 ± 35°, up to 55°, against 47.5°): on the
     # CPU its edge tilts were its failures, and the wider range lifted them; the round hole's two
     # seeds did no better with it (LEVERS_CPU.md, session 22). TRAIN_TILT_RANGE sets the square's.
-    train_range() { [ "$1" = square ] && echo ${TRAIN_TILT_RANGE:-0.61086524} || echo 0.47996554; }
+    train_range() { [ "$1" = square ] && echo ${TRAIN_TILT_RANGE:-0.61086524} || echo $eval_tilt_range; }
     sym() { [ "$1" = round ] && echo true || echo false; }
     task_seed_jobs "square round" 1
     for j in "${jobs[@]}"; do
       split_job "$j"; run=runs/any_${task}_s$s
-      train_poses=("${poses[@]/hole_tilt_range=0.47996554/hole_tilt_range=$(train_range $task)}")
+      train_poses=("${poses[@]/hole_tilt_range=$eval_tilt_range/hole_tilt_range=$(train_range $task)}")
       XLA_PYTHON_CLIENT_MEM_FRACTION=$frac timeout $(( ${LEARN_SECONDS:-240} + 200 )) python train.py \
         --preset gpu_rl --backend ${BACKEND:-kinematic} --task $task --seed $s --out $run --overwrite --no-progress \
         --max-seconds ${LEARN_SECONDS:-240} --critic-layer-norm true --snapshot-every ${SNAPSHOT_EVERY:-5} \

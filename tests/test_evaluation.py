@@ -400,9 +400,8 @@ def test_shipped_anywhere_policies_assemble_the_whole_pose_set(hole, shipped, tm
     """The reward-only actors for the hole anywhere (``cpu_rl`` + critic layer norm, the square's
     trained on tilts up to 55°, the checkpoint chosen on eval seed 8's poses; benchmarks/LEVERS_CPU.md,
     sessions 20-22) on the 64 toy poses of eval seed 7 they shipped with (61 and 61 of 64; 94.9% and
-    96.1% of 256 on MJX). The bound
-    leaves four trials to another CPU's rounding; an actor that has lost the set, as the round
-    runs' last checkpoints did (0, 23, 39 of 64), is far below it."""
+    96.1% of 256 on MJX). The bound leaves four trials to another CPU's rounding; an actor that has
+    lost the set, as the round runs' last checkpoints did (0, 23, 39 of 64), is far below it."""
     out = tmp_path / "eval"
     path = os.path.join(ROOT, "checkpoints", f"dmddpg_{hole}_rl_cpu_anywhere")
     assert _eval_py().main(["--checkpoint", path, "--backend", "kinematic", "--trials", "64",
