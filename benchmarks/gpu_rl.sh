@@ -108,26 +108,22 @@ case "$stage" in
     done
     ;;
   anywhere)
-    # The whole pose set of LEVERS_CPU.md (sessions 16-20), one train.py per task and seed. The
-    # checkpoint is chosen on poses of eval seed 8 and reported on those of seed 7, both drawn
-    # independently of training; snapshots (kilobytes each) stand in for the 1.25 GB checkpoints.
-    eval_tilt_range=0.47996554
-    poses=(--env "hole_pos_range=[0.1,0.1]" --env hole_height_range=0.05 --env hole_tilt=0.34906585
-           --env hole_tilt_range=$eval_tilt_range --env hole_tilt_axis_range=3.14159265 --env hole_yaw_range=0.17453293)
+    # The whole pose set (experiment 5), one train.py per task and seed. The checkpoint is chosen
+    # on poses of eval seed 8 and reported on those of seed 7, both drawn independently of
+    # training; snapshots (kilobytes each) stand in for the 1.25 GB checkpoints.
     # The square hole trains past the evaluated tilts (20 ± 35°, up to 55°, against 47.5°): on the
     # CPU its edge tilts were its failures, and the wider range lifted them; the round hole's two
     # seeds did no better with it (LEVERS_CPU.md, session 22). TRAIN_TILT_RANGE sets the square's.
-    train_range() { [ "$1" = square ] && echo ${TRAIN_TILT_RANGE:-0.61086524} || echo $eval_tilt_range; }
+    train_range() { [ "$1" = square ] && echo "--env hole_tilt_range=${TRAIN_TILT_RANGE:-0.61086524}"; }
     sym() { [ "$1" = round ] && echo true || echo false; }
     task_seed_jobs "square round" 1
     for j in "${jobs[@]}"; do
       split_job "$j"; run=runs/any_${task}_s$s
-      train_poses=("${poses[@]/hole_tilt_range=$eval_tilt_range/hole_tilt_range=$(train_range $task)}")
       XLA_PYTHON_CLIENT_MEM_FRACTION=$frac timeout $(( ${LEARN_SECONDS:-240} + 200 )) python train.py \
         --preset gpu_rl --backend ${BACKEND:-kinematic} --task $task --seed $s --out $run --overwrite --no-progress \
         --max-seconds ${LEARN_SECONDS:-240} --critic-layer-norm true --snapshot-every ${SNAPSHOT_EVERY:-5} \
         --checkpoint-every 100000 --env symmetric_orientation=$(sym $task) --env round_yaw_invariant=true \
-        "${train_poses[@]}" ${EXTRA:-} > "$OUT/any_${task}_s$s.log" 2>&1 &
+        --experiment 5 $(train_range $task) ${EXTRA:-} > "$OUT/any_${task}_s$s.log" 2>&1 &
     done
     wait
     mkdir -p "$OUT/runs"
@@ -136,7 +132,7 @@ case "$stage" in
       echo "anywhere $task seed $s:"; grep -v "^Failed to import" "$OUT/any_${task}_s$s.log" | tail -n 3
       mkdir -p "$OUT/runs/any_${task}_s$s"; cp "$run/config.json" "$run/metrics.jsonl" "$OUT/runs/any_${task}_s$s/"
       XLA_PYTHON_CLIENT_MEM_FRACTION=${EVAL_MEM_FRACTION:-0.1} python benchmarks/checkpoint_sweep.py \
-        $run/snapshots --trials ${TRIALS:-256} --seed 8 --choose "${poses[@]}" \
+        $run/snapshots --trials ${TRIALS:-256} --seed 8 --choose --experiment 5 \
         > "$OUT/runs/any_${task}_s$s/sweep_seed8.jsonl" 2> "$OUT/sweep_${task}_s$s.err" &
     done
     wait
@@ -146,7 +142,7 @@ case "$stage" in
              $d/sweep_seed8.jsonl) || { echo "no sweep for $task seed $s"; continue; }
       python -m mjx_assembly.eval.export $run/snapshots $d/policy --step $step > /dev/null
       XLA_PYTHON_CLIENT_MEM_FRACTION=${EVAL_MEM_FRACTION:-0.1} timeout ${EVAL_SECONDS:-240} python eval.py \
-        --checkpoint $d/policy --backend mjx --experiment 1 --seed 7 --trials ${TRIALS:-256} "${poses[@]}" \
+        --checkpoint $d/policy --backend mjx --experiment 5 --seed 7 --trials ${TRIALS:-256} \
         --out $d/policy/eval_mjx_seed7 > "$OUT/eval_any_${task}_s$s.log" 2>&1 &
     done
     wait

@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 
 from mjx_assembly import make_env
+from mjx_assembly.cli_fields import parse_assignments
 from mjx_assembly.env.config import EnvConfig
 from mjx_assembly.eval.config import eval_env_config, EvalConfig
 from mjx_assembly.eval.export import export_policy
@@ -281,7 +282,7 @@ def test_bad_checkpoints_exit_2_one_line(tiny_run, tmp_path, capsys):
 
 def test_bad_options_exit_2(capsys):
     assert "--trials" in _one_line_error(capsys, ["--trials", "0"])
-    assert "--experiment" in _one_line_error(capsys, ["--experiment", "5"])
+    assert "--experiment" in _one_line_error(capsys, ["--experiment", "6"])
     assert "needs --checkpoint" in _one_line_error(capsys, ["--policy", "checkpoint"])
     assert ".gif or .mp4" in _one_line_error(capsys, ["--video", "out.avi"])
 
@@ -392,7 +393,17 @@ ANYWHERE = ["--env", "hole_pos_range=[0.1,0.1]", "--env", "hole_height_range=0.0
             "--env", "hole_tilt=0.34906585", "--env", "hole_tilt_range=0.47996554",
             "--env", "hole_tilt_axis_range=3.14159265", "--env", "hole_yaw_range=0.17453293"]
 """The whole pose set of issue 18 item 7 (the hole tilted towards any side by up to 47.5°, ±5 cm
-of height, ±10° of yaw, ±0.1 m), as the shipped ``_anywhere`` actors were evaluated."""
+of height, ±10° of yaw, ±0.1 m) as ``--experiment 1`` flags, the way the shipped ``_anywhere``
+actors were evaluated before it was named experiment 5."""
+
+
+def test_experiment_5_is_the_whole_pose_set_the_anywhere_actors_were_evaluated_on():
+    """``--experiment 5`` gives the env that ``--experiment 1`` and the six ANYWHERE flags gave, so
+    the shipped rates (measured the second way) are rates on experiment 5."""
+    base = EnvConfig(hole_tilt_range=0.61086524, hole_yaw_range=0.3, start_noise=0.01)
+    flags = dict(parse_assignments(None, ANYWHERE[1::2], "--env"))
+    assert eval_env_config(base, 5) == eval_env_config(base, 1).replace(**flags)
+    assert eval_env_config(base, 5) != eval_env_config(base, 4)
 
 
 @pytest.mark.parametrize("hole,shipped", [("square", 61), ("round", 61)])
@@ -405,6 +416,7 @@ def test_shipped_anywhere_policies_assemble_the_whole_pose_set(hole, shipped, tm
     out = tmp_path / "eval"
     path = os.path.join(ROOT, "checkpoints", f"dmddpg_{hole}_rl_cpu_anywhere")
     assert _eval_py().main(["--checkpoint", path, "--backend", "kinematic", "--trials", "64",
-                            "--experiment", "1", "--seed", "7", *ANYWHERE, "--out", str(out)]) == 0
+                            "--experiment", "5", "--seed", "7", "--out", str(out)]) == 0
     rows = list(csv.DictReader(open(out / "trials.csv")))
     assert len(rows) == 64 and sum(r["outcome"] == "success" for r in rows) >= shipped - 4
+    assert "| Experiment 5 |" in (out / "eval.md").read_text()

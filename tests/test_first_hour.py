@@ -114,7 +114,7 @@ def test_help_is_generated_from_the_config_docstrings():
     assert tau.field == "tau" and tau.type is float and tau.help == " ".join(docs["tau"].split())
     assert train.CONFIG_FLAGS["--algo"].choices == ("dmddpg", "maddpg", "ddpg")
     assert train.CONFIG_FLAGS["--task"].choices == ("square", "round")
-    assert train.EXPERIMENTS == (1, 2, 3, 4)
+    assert train.EXPERIMENTS == (1, 2, 3, 4, 5)
     # A reference to another field reads as its flag, across the parts of the config too.
     assert "--exploration-noise" in train.CONFIG_FLAGS["--exploration-noise-min"].help
     assert "--expert-fraction" in train.CONFIG_FLAGS["--bc-weight"].help

@@ -19,8 +19,9 @@ from mjx_assembly import ConfigError, EnvConfig, make_env
 from mjx_assembly.commands import eval as eval_command
 from mjx_assembly.env import compliance, kinematics, scene, uncertainty
 from mjx_assembly.env.expert import make_expert
-from mjx_assembly.env.search import make_search
+from mjx_assembly.env.search import SearchConfig, make_search
 from mjx_assembly.eval import robustness
+from mjx_assembly.eval.rollout import rollout
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 ALIGNED_20MM = (0.0, 0.30343, -0.27476, 0.0, 1.54214, 1.570796)
@@ -39,6 +40,8 @@ DEFAULT_INFO = {"rng", "step", "target", "prev_ft", "hole_pos", "hole_rot", "pre
     ("ft_noise_force", -1.0, "ft_noise_force must lie in"),
     ("ft_noise_torque", 5.0, "ft_noise_torque must lie in"),
     ("friction_range", 1.0, "friction_range must lie in [0, 1)"),
+    ("contact_friction", 0.0, "contact_friction must lie in (0, 2]"),
+    ("contact_friction", 3.0, "contact_friction must lie in (0, 2]"),
     ("servo_gain_range", -0.2, "servo_gain_range must lie in [0, 1)"),
     ("obs_wrench", 1, "obs_wrench must be True or False"),
     ("obs_wrench_history", 20, "obs_wrench_history must lie in [0, 16]"),
@@ -55,7 +58,8 @@ def test_each_new_field_is_validated(field, value, needs):
 
 
 def test_option_combinations_that_cannot_work_are_refused():
-    for field, value in (("admittance", True), ("friction_range", 0.2), ("servo_gain_range", 0.1)):
+    for field, value in (("admittance", True), ("friction_range", 0.2), ("servo_gain_range", 0.1),
+                         ("contact_friction", 0.3)):
         with pytest.raises(ConfigError, match=f"{field} needs backend 'mjx'"):
             EnvConfig(backend="kinematic", **{field: value})
     with pytest.raises(ConfigError, match="admittance needs ft_load_compensation"):
@@ -196,6 +200,19 @@ def test_the_wrench_in_the_observation_with_noise_and_history():
     np.testing.assert_allclose(std[:3], 1.0, rtol=0.35)
     np.testing.assert_allclose(std[3:], 0.01, rtol=0.35)
     assert float(state.metrics["force_rate"]) == 0.0  # the collision test reads the clean wrench
+
+
+@pytest.mark.parametrize("task", ["square", "round"])
+def test_contact_friction_is_the_friction_of_every_shaft_hole_contact(task):
+    """MuJoCo gives a contact the larger friction of its two geoms: the shaft and every geom it can
+    touch carry ``contact_friction``, so that is the contact's (and the default keeps the 1.0 the
+    hole's geoms always had)."""
+    for mu in (1.0, 0.3):
+        m = scene.build_model(EnvConfig(task=task, contact_friction=mu))
+        shaft = m.geom_contype > 0
+        touched = m.geom_conaffinity > 0
+        assert shaft.sum() == 1 and touched.sum() >= 5
+        np.testing.assert_allclose(m.geom_friction[shaft | touched, 0], mu)
 
 
 def test_friction_and_servo_gains_per_episode():
@@ -345,3 +362,20 @@ def test_search_assembles_where_the_expert_collides_on_mjx():
     outcome = _first_outcomes(env, steps, keys, act)
     assert outcome[0] == "collision", outcome
     assert outcome[1:].count("success") >= 2, outcome
+
+
+def test_search_slows_in_the_bore_below_its_slow_depth():
+    """``slow_bore_depth``: the search's descent in the bore is ``bore_speed`` down to that depth
+    and ``slow_bore_speed`` below it (kinematic toy, exact pose: no contact changes the motion)."""
+    env = make_env(task="square", backend="kinematic", max_episode_steps=200)
+    cfg = SearchConfig(slow_bore_depth=0.01, slow_bore_speed=0.0001)
+    keys = jax.random.split(jax.random.PRNGKey(0), 1)
+    _, trace = rollout(env, make_search(env, cfg), keys, 150, 50, record=True)
+    depth = trace["depth"][0][trace["live"][0]]
+    step = np.diff(depth)
+    in_bore = depth[1:] > cfg.bore_depth + 0.002
+    fast = in_bore & (depth[:-1] < cfg.slow_bore_depth - 0.002)
+    slow = in_bore & (depth[:-1] > cfg.slow_bore_depth + 0.0002)
+    assert fast.any() and slow.sum() >= 10, (fast.sum(), slow.sum())
+    assert step[fast].max() > 0.0015, step[fast]
+    np.testing.assert_allclose(step[slow], 1e-4, atol=2e-5)

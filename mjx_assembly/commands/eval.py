@@ -3,13 +3,16 @@
 Table 4 (Sec 4.4): 500 deterministic assembly trials per task: time per assembly in simulated
 seconds over the successful trials, its standard deviation and the success rate, plus the collision
 rate and why the other trials failed. Table 6 (Sec 5.3): the four generalization experiments
-(1 fixed pose; 2 position varied; 3 hole tilted 45°; 4 both), a column group per policy.
+(1 fixed pose; 2 position varied; 3 hole tilted 45°; 4 both), a column group per policy;
+--experiment 5 is the hole anywhere (not in the paper: position, height, a tilt towards any side
+and a yaw drawn per trial).
 
 Examples:
     python eval.py --checkpoint runs/dmddpg_square                       # Table 4, run's own task
     python eval.py --checkpoint runs/ddpg runs/maddpg runs/dmddpg --experiment all   # Table 6
     python eval.py --policy expert --task both --trials 8 --backend kinematic
     python eval.py --checkpoint runs/dmddpg_square --trials 100 --video rollout.gif
+    python eval.py --checkpoint checkpoints/dmddpg_square_rl_cpu_anywhere --experiment 5 --trials 64
     python eval.py --policy expert search --pose-error-mm 1 --trials 8     # hole 1 mm off
     python eval.py --checkpoint runs/dmddpg_square --policy checkpoint expert search --robustness
 
@@ -37,7 +40,7 @@ import numpy as np
 from mjx_assembly.cli_fields import OneLineParser, parse_assignments
 from mjx_assembly.env.assembly import make_env
 from mjx_assembly.configs import ConfigError
-from mjx_assembly.env.config import EnvConfig
+from mjx_assembly.env.config import EXPERIMENTS, PAPER_EXPERIMENTS, EnvConfig
 from mjx_assembly.eval.config import EvalConfig, EvalError, eval_env_config
 from mjx_assembly.eval import robustness
 from mjx_assembly.eval.policies import expert_policy, load_run, search_policy
@@ -49,7 +52,7 @@ from mjx_assembly.eval.writers import (check_out_dir, config_dict, default_out_d
 from mjx_assembly.names import display_name
 from mjx_assembly.viz import video
 
-EXPERIMENT_CHOICES = ("1", "2", "3", "4", "all")
+EXPERIMENT_CHOICES = tuple(map(str, EXPERIMENTS)) + ("all",)
 
 
 def build_parser() -> OneLineParser:
@@ -67,7 +70,8 @@ def build_parser() -> OneLineParser:
     p.add_argument("--task", choices=("square", "round", "both"), default=None,
                    help="hole(s) to test on (default: each run's own task; square for the expert)")
     p.add_argument("--experiment", choices=EXPERIMENT_CHOICES, default=None,
-                   help="Sec 5.3 experiment(s); given, the Table 6 layout is printed too (default: 1)")
+                   help="Sec 5.3 experiment(s), 5 the hole anywhere, all the paper's four; given, the "
+                        "Table 6 layout is printed too (default: 1)")
     p.add_argument("--backend", choices=("mjx", "kinematic"), default=None,
                    help="env physics (default: the run's; mjx for the expert)")
     p.add_argument("--max-steps", type=int, default=None,
@@ -139,7 +143,7 @@ def _check_args(parser: OneLineParser, args) -> None:
         parser.error("--video shows one condition: use it with --pose-error-mm/--pose-error-deg, "
                      "not --robustness")
     if args.experiment == "all":
-        parser.error("--robustness runs one experiment at a time (--experiment 1, 2, 3 or 4)")
+        parser.error("--robustness runs one experiment at a time (--experiment 1, 2, 3, 4 or 5)")
     for name, default in (("robustness_mm", robustness.LATERAL_MM), ("robustness_deg", robustness.ANGULAR_DEG)):
         text = getattr(args, name)
         try:
@@ -170,7 +174,7 @@ def main(argv: list[str] | None = None) -> int:
     if problem:
         parser.error(f"--out {problem}")
 
-    experiments = [1, 2, 3, 4] if args.experiment == "all" else [int(args.experiment or 1)]
+    experiments = list(PAPER_EXPERIMENTS) if args.experiment == "all" else [int(args.experiment or 1)]
     try:
         eval_config = EvalConfig(trials=args.trials, max_steps=args.max_steps, seed=args.seed,
                                     chunk_steps=args.chunk_steps, batch_trials=args.batch_trials,

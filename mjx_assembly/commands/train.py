@@ -25,7 +25,7 @@ from mjx_assembly.cli_fields import FieldFlag, OneLineParser, field_flags, parse
 from mjx_assembly.console import Ticker
 from mjx_assembly.env.assembly import make_env
 from mjx_assembly.configs import ConfigError
-from mjx_assembly.env.config import EnvConfig, experiment_settings
+from mjx_assembly.env.config import EXPERIMENTS, EnvConfig, experiment_settings
 from mjx_assembly.train.checkpoint import CheckpointError, Checkpointer, save_actor
 from mjx_assembly.train.config import (DEFAULT_CPU_OVERRIDES, DEFAULT_CPU_PRESET, PRESETS,
                                        TrainConfig, preset)
@@ -48,7 +48,6 @@ CONFIG_FLAGS: dict[str, FieldFlag] = {f.flag: f for f in (
     + field_flags(EnvConfig, only=ENV_FLAG_FIELDS, flagged=_FLAGGED)
     + field_flags(TrainConfig, exclude=("env", "agent"), flagged=_FLAGGED)
     + field_flags(AgentConfig, exclude=("algo",), flagged=_FLAGGED))}
-EXPERIMENTS = (1, 2, 3, 4)
 # Settings that may change when resuming (they do not change what one chunk computes).
 RESUMABLE = {"total_episodes", "checkpoint_every", "keep_checkpoints", "snapshot_every"}
 
@@ -74,8 +73,10 @@ def build_parser() -> OneLineParser:
         if f.field == "backend":  # beside the task's other flags
             group.add_argument("--experiment", type=int, choices=EXPERIMENTS, default=None,
                                help="hole-pose randomization of Sec 5.3: 1 fixed, 2 position varied, "
-                                    "3 tilted 45°, 4 both; sets the env's hole_pos_range and hole_tilt "
-                                    "over the preset's, and --env may set them again")
+                                    "3 tilted 45°, 4 both; or 5, the hole anywhere (not in the paper: "
+                                    "position, height, tilt towards any side and yaw drawn per "
+                                    "episode); sets the env's hole-pose fields over the preset's, and "
+                                    "--env may set them again")
     p.add_argument("--env", action="append", default=[], metavar="FIELD=VALUE",
                    help="set any EnvConfig field, e.g. --env shaping_potential=1.0 "
                         "--env start_noise=0.05 (repeatable; values parsed as JSON, else text)")

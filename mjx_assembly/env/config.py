@@ -315,10 +315,17 @@ class EnvConfig:
     ft_noise_torque: float = 0.0
     """Std, N·m, of the same noise on each moment axis."""
 
+    contact_friction: float = 1.0
+    """MJX only: sliding friction coefficient of the shaft and of the hole's surfaces, so of every
+    contact between them (MuJoCo takes the larger of a pair; before this field the hole's 1.0,
+    MuJoCo's default, overrode the shaft's 0.3). Dry steel on steel is ~0.5-0.8, lubricated
+    ~0.1-0.2. It sets the first touch of a tilted bore's wall: sliding down it at 0.1 mm per step
+    trips the 0.5 N·m/s test at 1.0 (0.76-0.92 N·m/s) and passes it at 0.3
+    (benchmarks/tilt_probe.py, benchmarks/RESULTS.md)."""
+
     friction_range: float = 0.0
-    """MJX only: relative half-range r of a per-episode factor U(1 − r, 1 + r) on the sliding
-    friction of the shaft and of the hole (a contact uses the larger of the pair: the hole's 1.0,
-    against the shaft's 0.3). r < 1."""
+    """MJX only: relative half-range r of a per-episode factor U(1 − r, 1 + r) on
+    ``contact_friction``. r < 1."""
 
     servo_gain_range: float = 0.0
     """MJX only: relative half-range r of a per-episode factor U(1 − r, 1 + r) on each position
@@ -532,6 +539,9 @@ class EnvConfig:
         return dataclasses.replace(self, **changes)
 
 
+_FIELD_DEFAULTS = {f.name: f.default for f in dataclasses.fields(EnvConfig)}
+
+
 def _check_uncertainty(config: EnvConfig) -> None:
     """The uncertainty, force-feedback, compliance and chamfer fields."""
     limits = {"hole_lateral_error": (0.01, "10 mm: beyond it the shaft misses the hole's fixture"),
@@ -543,6 +553,8 @@ def _check_uncertainty(config: EnvConfig) -> None:
         value = getattr(config, name)
         if not 0.0 <= value <= top:
             raise ConfigError(f"{name} must lie in [0, {text}], got {value}")
+    if not (isinstance(config.contact_friction, (int, float)) and 0.0 < config.contact_friction <= 2.0):
+        raise ConfigError(f"contact_friction must lie in (0, 2], got {config.contact_friction!r}")
     for name in ("friction_range", "servo_gain_range"):
         value = getattr(config, name)
         if not 0.0 <= value < 1.0:
@@ -558,8 +570,8 @@ def _check_uncertainty(config: EnvConfig) -> None:
     if any(v <= 0 for v in config.admittance_damping):
         raise ConfigError(f"admittance_damping must be > 0, got {config.admittance_damping}")
     if config.backend == "kinematic":
-        for name in ("admittance", "friction_range", "servo_gain_range"):
-            if getattr(config, name):
+        for name in ("admittance", "friction_range", "servo_gain_range", "contact_friction"):
+            if getattr(config, name) != _FIELD_DEFAULTS[name]:
                 raise ConfigError(f"{name} needs backend 'mjx': the kinematic toy has no contact "
                                   "forces, friction or servos")
     if config.admittance and not config.ft_load_compensation:
@@ -572,14 +584,33 @@ def _check_uncertainty(config: EnvConfig) -> None:
                           "already has a rounded 5 mm lip")
 
 
-def experiment_settings(experiment: int) -> dict[str, object]:
-    """The four generalization experiments of Sec 5.3 as hole-pose settings of ``EnvConfig``.
+EXPERIMENTS = (1, 2, 3, 4, 5)
+"""The hole-pose experiments: the four of Sec 5.3 (Table 6) and the hole anywhere (5)."""
 
-    1: fixed pose; 2: position varied in the working plane (±0.1 m in x and y, our choice: the paper
-    gives no range); 3: fixed position, hole tilted 45° about x (towards the robot); 4: both.
+PAPER_EXPERIMENTS = (1, 2, 3, 4)
+"""The experiments of the paper's Table 6, what ``eval.py --experiment all`` runs."""
+
+ANYWHERE = {"hole_pos_range": (0.1, 0.1), "hole_height_range": 0.05, "hole_tilt": 0.34906585,
+            "hole_tilt_range": 0.47996554, "hole_tilt_axis_range": 3.14159265,
+            "hole_yaw_range": 0.17453293}
+"""Experiment 5's hole poses: position ±0.1 m as in experiment 2, height ±5 cm, a tilt of
+20° ± 27.5° (so -7.5° to 47.5°: 0° and experiment 3's 45° inside) about a horizontal axis drawn
+in ±180°, and a yaw of ±10° about the hole's own axis."""
+
+
+def experiment_settings(experiment: int) -> dict[str, object]:
+    """The hole-pose settings of ``EnvConfig`` for experiment ``experiment``.
+
+    The four generalization experiments of Sec 5.3: 1: fixed pose; 2: position varied in the
+    working plane (±0.1 m in x and y, our choice: the paper gives no range); 3: fixed position,
+    hole tilted 45° about x (towards the robot); 4: both. Not in the paper, 5: the hole anywhere
+    the arm can reach it (:data:`ANYWHERE`, issue 18 item 7).
     """
-    if experiment not in (1, 2, 3, 4):
-        raise ConfigError(f"experiment must be 1, 2, 3 or 4, got {experiment}")
+    if experiment not in EXPERIMENTS:
+        raise ConfigError(f"experiment must be one of {', '.join(map(str, EXPERIMENTS))}, "
+                          f"got {experiment!r}")
+    if experiment == 5:
+        return dict(ANYWHERE)
     vary = experiment in (2, 4)
     tilt = experiment in (3, 4)
     return {"hole_pos_range": (0.1, 0.1) if vary else (0.0, 0.0),
@@ -587,5 +618,5 @@ def experiment_settings(experiment: int) -> dict[str, object]:
 
 
 def experiment_config(experiment: int, base: EnvConfig | None = None) -> EnvConfig:
-    """``base`` (default ``EnvConfig()``) at the hole pose of experiment ``experiment`` (Sec 5.3)."""
+    """``base`` (default ``EnvConfig()``) at the hole pose of experiment ``experiment``."""
     return (base or EnvConfig()).replace(**experiment_settings(experiment))

@@ -39,7 +39,6 @@ WALL_THICKNESS = 0.04
 ROUND_RING_CAPSULES = 24
 ROUND_RING_RADIUS = 0.005
 ROUND_FLOOR_CAPSULES = 5
-SHAFT_FRICTION = 0.3
 # Stiffer than MuJoCo's default (0.02 s): keeps penetration well under the 0.4 mm gap at the
 # forces that jam a shaft; requires physics_dt <= 0.005.
 CONTACT_SOLREF = (0.01, 1.0)
@@ -92,7 +91,7 @@ def _add_shaft(spec: mujoco.MjSpec, config: EnvConfig) -> None:
     center = [0, 0, -SENSOR_THICKNESS - length / 2]
     half = config.shaft_size / 2
     common = dict(name="shaft", pos=center, contype=1, conaffinity=0, condim=3, mass=SHAFT_MASS,
-                  friction=[SHAFT_FRICTION, 0.005, 0.0001], solref=list(CONTACT_SOLREF),
+                  friction=_friction(config), solref=list(CONTACT_SOLREF),
                   rgba=[0.2, 0.45, 0.8, 1])
     if config.task == "square":
         shaft.add_geom(type=mujoco.mjtGeom.mjGEOM_BOX, size=[half, half, length / 2], **common)
@@ -114,7 +113,7 @@ def _add_hole(spec: mujoco.MjSpec, config: EnvConfig) -> None:
     depth = config.hole_depth
     gap_half = config.hole_width / 2
     wall = dict(contype=0, conaffinity=1, condim=3, solref=list(CONTACT_SOLREF),
-                rgba=[0.55, 0.4, 0.3, 1], group=0)
+                friction=_friction(config), rgba=[0.55, 0.4, 0.3, 1], group=0)
     if config.task == "square" and config.hole_chamfer > 0:
         _add_chamfered_square(hole, config, wall)
     elif config.task == "square":
@@ -207,6 +206,12 @@ def _add_surroundings(spec: mujoco.MjSpec, config: EnvConfig) -> None:
                      targetbody="hole", fovy=45)
     world.add_camera(name="overview", pos=[2.0, 0.6, 1.6], mode=mujoco.mjtCamLight.mjCAMLIGHT_TARGETBODY,
                      targetbody="link3", fovy=50)
+
+
+def _friction(config: EnvConfig) -> list[float]:
+    """Sliding, torsional and rolling friction of the shaft's and the hole's geoms (MuJoCo's
+    defaults for the last two)."""
+    return [config.contact_friction, 0.005, 0.0001]
 
 
 def _tilt_quat(tilt: float) -> list[float]:

@@ -47,6 +47,15 @@ class SearchConfig:
     follows a tilted bore's wall inside the collision test (at 1 mm per step a wall met at 2° of
     tilt loaded the tip by 8.5 N within one step, measured); 2 mm keeps a parallel bore quick."""
 
+    slow_bore_depth: float | None = None
+    """Depth below the observed entrance, m, from which the bore descent slows to
+    ``slow_bore_speed`` (None: never). A tilted bore's wall can first be met only below
+    clearance / tan(tilt), and the first touch's moment grows with the descent speed, not with the
+    tilt (``benchmarks/tilt_probe.py``)."""
+
+    slow_bore_speed: float = 0.00004
+    """Descent per step below ``slow_bore_depth``, m."""
+
     touch_force: float = 0.5
     """Contact force, N, that counts as touching (raised to 4 sigma of the sensor noise)."""
 
@@ -116,7 +125,9 @@ def make_search(env: AssemblyEnv, config: SearchConfig | None = None,
 
         # Free descent: fast down to the slow zone, then feel for the face.
         dz_free = -jnp.clip(rel[2] - cfg.slow_height, touch, 0.005)
-        dz = jnp.where(in_bore, -jnp.minimum(bore, rel[2] + depth_goal), dz_free)
+        speed = bore if cfg.slow_bore_depth is None else jnp.where(
+            rel_tip[2] < -cfg.slow_bore_depth, cfg.slow_bore_speed, bore)
+        dz = jnp.where(in_bore, -jnp.minimum(speed, rel[2] + depth_goal), dz_free)
         # Peck: the moment of the face's push puts it at (x, y) = (-(M_y + L F_x), M_x - L F_y) / F_z
         # from the shaft's axis; the hole lies the other way.
         face_at = jnp.stack([-(moment[1] + lever * push[0]), moment[0] - lever * push[1]]) / jnp.maximum(

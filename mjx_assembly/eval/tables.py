@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 
+from mjx_assembly.env.config import PAPER_EXPERIMENTS
 from mjx_assembly.names import TABLE_TASK_TITLES
 
 
@@ -67,15 +68,15 @@ def failure_table(results: list[dict], experiment: int | None = None) -> tuple[l
 
 
 def table6(results: list[dict], task: str = "square") -> tuple[list[list[str]], list[list[str]]]:
-    """Table 6 layout: rows Experiment 1-4, a column group per policy with time per assembly (s)
-    and success rate %."""
+    """Table 6 layout: rows Experiment 1-4 (and 5 when it was run), a column group per policy
+    with time per assembly (s) and success rate %."""
     labels = _unique([r["label"] for r in results if r["task"] == task])
     groups, cols = ["Experiment"], [""]
     for label in labels:
         groups += [label, label]
         cols += ["Time per assembly(s)", "Success rate%"]
     rows = []
-    for e in (1, 2, 3, 4):
+    for e in sorted(set(PAPER_EXPERIMENTS) | {r["experiment"] for r in results}):
         row = [f"Experiment {e}"]
         for label in labels:
             s = _find(results, label=label, task=task, experiment=e)

@@ -26,6 +26,7 @@ from mjx_assembly.cli_fields import OneLineParser
 from mjx_assembly.console import RolloutProgress
 from mjx_assembly.env.assembly import make_env
 from mjx_assembly.configs import ConfigError
+from mjx_assembly.env.config import EXPERIMENTS
 from mjx_assembly.env.scene import JOINT_NAMES
 from mjx_assembly.eval.config import EvalError, eval_env_config
 from mjx_assembly.eval.policies import load_run
@@ -42,8 +43,9 @@ def build_parser() -> OneLineParser:
     p.add_argument("--step", type=int, default=None, help="checkpoint step (default: the latest)")
     p.add_argument("--seed-index", type=int, default=0, help="with a --num-seeds run: which seed")
     p.add_argument("--task", choices=("square", "round"), default=None, help="default: the run's")
-    p.add_argument("--experiment", type=int, choices=(1, 2, 3, 4), default=1,
-                   help="Sec 5.3 hole pose: 1 fixed, 2 position varied, 3 tilted 45°, 4 both")
+    p.add_argument("--experiment", type=int, choices=EXPERIMENTS, default=1,
+                   help="Sec 5.3 hole pose: 1 fixed, 2 position varied, 3 tilted 45°, 4 both; "
+                        "5 the hole anywhere")
     p.add_argument("--backend", choices=("mjx", "kinematic"), default=None,
                    help="env physics (default: the run's)")
     p.add_argument("--trials", type=int, default=1, help="rollouts, one after another")
