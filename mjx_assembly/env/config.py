@@ -317,10 +317,10 @@ class EnvConfig:
 
     contact_friction: float = 1.0
     """MJX only: sliding friction coefficient of the shaft and of the hole's surfaces, so of every
-    contact between them (MuJoCo takes the larger of a pair; before this field the hole's 1.0,
-    MuJoCo's default, overrode the shaft's 0.3). Dry steel on steel is ~0.5-0.8, lubricated
-    ~0.1-0.2. It sets the first touch of a tilted bore's wall: sliding down it at 0.1 mm per step
-    trips the 0.5 N·m/s test at 1.0 (0.76-0.92 N·m/s) and passes it at 0.3
+    contact between them (MuJoCo takes the larger of a pair, so both carry it). 1.0, MuJoCo's
+    default, is the physics every MJX number in this repo was measured with; dry steel on steel is
+    ~0.5-0.8, lubricated ~0.1-0.2. It sets the first touch of a tilted bore's wall: sliding down
+    it at 0.1 mm per step trips the 0.5 N·m/s test at 1.0 (0.76-0.92 N·m/s) and passes it at 0.3
     (benchmarks/tilt_probe.py, benchmarks/RESULTS.md)."""
 
     friction_range: float = 0.0

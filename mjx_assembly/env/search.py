@@ -50,8 +50,8 @@ class SearchConfig:
     slow_bore_depth: float | None = None
     """Depth below the observed entrance, m, from which the bore descent slows to
     ``slow_bore_speed`` (None: never). A tilted bore's wall can first be met only below
-    clearance / tan(tilt), and the first touch's moment grows with the descent speed, not with the
-    tilt (``benchmarks/tilt_probe.py``)."""
+    clearance / tan(tilt), and the first touch's moment grows with the descent speed and the
+    friction (``EnvConfig.contact_friction``), not with the tilt (``benchmarks/tilt_probe.py``)."""
 
     slow_bore_speed: float = 0.00004
     """Descent per step below ``slow_bore_depth``, m."""
