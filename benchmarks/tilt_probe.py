@@ -46,9 +46,9 @@ def main() -> None:
     keys = jax.random.split(jax.random.PRNGKey(0), args.trials)
     print(f"tilt error {args.tilt_deg}°, admittance {args.admittance}, "
           f"limits {env.config.force_rate_limit} N/s, {env.config.torque_rate_limit} N·m/s")
+    slow = {} if args.slow_depth is None else dict(slow_bore_depth=args.slow_depth * 1e-3,
+                                                    slow_bore_speed=args.slow_speed * 1e-3)
     for speed in (float(v) for v in args.speeds.split(",")):
-        slow = {} if args.slow_depth is None else dict(slow_bore_depth=args.slow_depth * 1e-3,
-                                                        slow_bore_speed=args.slow_speed * 1e-3)
         policy = make_search(env, SearchConfig(bore_speed=speed * 1e-3, **slow))
         t0 = time.time()
         rec, trace = rollout(env, policy, keys, args.steps, 50, record=True)

@@ -553,7 +553,7 @@ def _check_uncertainty(config: EnvConfig) -> None:
         value = getattr(config, name)
         if not 0.0 <= value <= top:
             raise ConfigError(f"{name} must lie in [0, {text}], got {value}")
-    if not (isinstance(config.contact_friction, (int, float)) and 0.0 < config.contact_friction <= 2.0):
+    if not 0.0 < config.contact_friction <= 2.0:
         raise ConfigError(f"contact_friction must lie in (0, 2], got {config.contact_friction!r}")
     for name in ("friction_range", "servo_gain_range"):
         value = getattr(config, name)
@@ -590,12 +590,14 @@ EXPERIMENTS = (1, 2, 3, 4, 5)
 PAPER_EXPERIMENTS = (1, 2, 3, 4)
 """The experiments of the paper's Table 6, what ``eval.py --experiment all`` runs."""
 
-ANYWHERE = {"hole_pos_range": (0.1, 0.1), "hole_height_range": 0.05, "hole_tilt": 0.34906585,
-            "hole_tilt_range": 0.47996554, "hole_tilt_axis_range": 3.14159265,
+RANDOMIZED_HOLE = {"hole_pos_range": (0.1, 0.1), "hole_tilt": 0.34906585, "hole_tilt_range": 0.47996554}
+"""The hole pose drawn per episode for one policy of all four experiments of Sec 5.3: experiment
+4's position ±0.1 m and a tilt about x of 20° ± 27.5° (so -7.5° to 47.5°: 0° and 45° inside)."""
+
+ANYWHERE = {**RANDOMIZED_HOLE, "hole_height_range": 0.05, "hole_tilt_axis_range": 3.14159265,
             "hole_yaw_range": 0.17453293}
-"""Experiment 5's hole poses: position ±0.1 m as in experiment 2, height ±5 cm, a tilt of
-20° ± 27.5° (so -7.5° to 47.5°: 0° and experiment 3's 45° inside) about a horizontal axis drawn
-in ±180°, and a yaw of ±10° about the hole's own axis."""
+"""Experiment 5's hole poses: :data:`RANDOMIZED_HOLE`'s, with the tilt about a horizontal axis
+drawn in ±180°, a height of ±5 cm and a yaw of ±10° about the hole's own axis."""
 
 
 def experiment_settings(experiment: int) -> dict[str, object]:

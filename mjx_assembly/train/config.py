@@ -23,7 +23,7 @@ from typing import Any, Literal, Mapping
 from mjx_assembly.agents.config import AgentConfig
 from mjx_assembly.configs import (ConfigError, check_choices, check_non_negative, check_numbers,
                                   check_positive, field_names, from_json, to_json)
-from mjx_assembly.env.config import EnvConfig, experiment_config
+from mjx_assembly.env.config import RANDOMIZED_HOLE, EnvConfig, experiment_config
 
 SCHEMA = 2
 """Version of ``TrainConfig.to_dict``'s layout; 1 (no ``schema`` key) is the flat one before it."""
@@ -393,9 +393,6 @@ _RL = dict(twin_critics=True, target_noise=0.2, policy_delay=2, exploration_nois
            rotation_step_per_error=0.5, lateral_step_per_error=0.5, obs_shared_relative_pose=True,
            shaping_lateral_scale=0.0002, shaping_angle_scale=0.0017453, cartesian_damping=0.01)
 
-# The hole pose drawn per episode as the randomized guided runs were trained (experiment 4's
-# position ±0.1 m, tilt uniform in [-7.5°, 47.5°]): one policy for all four experiments of Sec 5.3.
-_RANDOMIZED_HOLE = dict(hole_pos_range=(0.1, 0.1), hole_tilt=0.34906585, hole_tilt_range=0.47996554)
 
 PRESETS: dict[str, Preset] = {
     "paper": Preset(
@@ -431,7 +428,7 @@ PRESETS: dict[str, Preset] = {
     "gpu_rl": Preset(
         "the levers of cpu_rl on the mjx env at GPU scale: 4096 envs, batch 4096, 16 updates per "
         "vector step.",
-        {**_GPU_SCALE, "actor_lr": 1e-3, "total_episodes": 20_000_000, **_RL, **_RANDOMIZED_HOLE,
+        {**_GPU_SCALE, "actor_lr": 1e-3, "total_episodes": 20_000_000, **_RL, **RANDOMIZED_HOLE,
          "actor_average_rate": 0.0015}),
 }
 """Each named preset: its description (``train.py --help``) and the settings it changes from
