@@ -9,6 +9,8 @@ until the shaft's tip meets the wall, and that first touch alone is what trips t
     python benchmarks/tilt_probe.py --admittance
     python benchmarks/tilt_probe.py --admittance --speeds 0.1 --env "admittance_damping=[100,2]"
     python benchmarks/tilt_probe.py --admittance --env torque_rate_limit=5
+    python benchmarks/tilt_probe.py --admittance --speeds 2 --slow-depth 20 --slow-speed 0.1 \
+        --follow-wall 0.2 --env contact_friction=0.3      # the search that turns the shaft
 """
 
 from __future__ import annotations
@@ -33,6 +35,9 @@ def main() -> None:
     p.add_argument("--slow-depth", type=float, default=None,
                    help="SearchConfig.slow_bore_depth, mm: below it the descent is --slow-speed")
     p.add_argument("--slow-speed", type=float, default=0.04, help="mm/step")
+    p.add_argument("--follow-wall", type=float, default=0.0, help="SearchConfig.follow_wall")
+    p.add_argument("--search", action="append", default=[], metavar="FIELD=VALUE",
+                   help="SearchConfig override")
     p.add_argument("--trials", type=int, default=4)
     p.add_argument("--steps", type=int, default=1000, help="step limit (EnvConfig's default: 100 s)")
     p.add_argument("--last", type=int, default=3, help="steps printed before each trial's end")
@@ -48,8 +53,10 @@ def main() -> None:
           f"limits {env.config.force_rate_limit} N/s, {env.config.torque_rate_limit} N·m/s")
     slow = {} if args.slow_depth is None else dict(slow_bore_depth=args.slow_depth * 1e-3,
                                                     slow_bore_speed=args.slow_speed * 1e-3)
+    search_over = {k: float(v) for k, v in (a.split("=") for a in args.search)}
     for speed in (float(v) for v in args.speeds.split(",")):
-        policy = make_search(env, SearchConfig(bore_speed=speed * 1e-3, **slow))
+        policy = make_search(env, SearchConfig(bore_speed=speed * 1e-3, follow_wall=args.follow_wall,
+                                               **slow, **search_over))
         t0 = time.time()
         rec, trace = rollout(env, policy, keys, args.steps, 50, record=True)
         outcome = ["success" if s else "collision" if c else "timeout"

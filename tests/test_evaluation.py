@@ -280,11 +280,16 @@ def test_bad_checkpoints_exit_2_one_line(tiny_run, tmp_path, capsys):
     assert "no step 7" in _one_line_error(capsys, ["--checkpoint", run_dir, "--step", "7"])
 
 
-def test_bad_options_exit_2(capsys):
+def test_bad_options_exit_2(capsys, tmp_path):
     assert "--trials" in _one_line_error(capsys, ["--trials", "0"])
     assert "--experiment" in _one_line_error(capsys, ["--experiment", "6"])
     assert "needs --checkpoint" in _one_line_error(capsys, ["--policy", "checkpoint"])
     assert ".gif or .mp4" in _one_line_error(capsys, ["--video", "out.avi"])
+    assert "needs --policy search" in _one_line_error(capsys, ["--search", "follow_wall=0.2"])
+    assert "no_such_field" in _one_line_error(capsys, ["--policy", "search", "--search", "no_such_field=1"])
+    assert "needs EnvConfig.admittance" in _one_line_error(
+        capsys, ["--policy", "search", "--backend", "kinematic", "--trials", "1", "--search",
+                 "follow_wall=0.2", "--out", str(tmp_path / "refused")])
 
 
 def test_eval_env_config_follows_the_experiments():

@@ -364,6 +364,48 @@ def test_search_assembles_where_the_expert_collides_on_mjx():
     assert outcome[1:].count("success") >= 2, outcome
 
 
+def test_search_follower_needs_the_admittance():
+    """``follow_wall`` reads the admittance's offset: without ``EnvConfig.admittance`` there is
+    none, and the search refuses rather than follow zeros."""
+    env = make_env(task="square", backend="kinematic")
+    with pytest.raises(ConfigError, match="follow_wall .*needs EnvConfig.admittance"):
+        make_search(env, SearchConfig(follow_wall=0.2))
+    make_search(env, SearchConfig())
+
+
+@pytest.mark.slow
+def test_search_follower_turns_the_shaft_to_a_tilted_bore_on_mjx():
+    """MJX, admittance, the physical hole's axis 1° off the observed one, the bore slow from 20 mm
+    down (0.1 mm per step, contact friction 0.3): the plain search descends upright until the
+    tilted wall stops it, while ``follow_wall`` leans the shaft towards the bore's axis. One trial
+    each, in one compiled scan; on the development CPU the follower was at 0.67° by step 400 of
+    an episode from the paper's start and assembled 4/4 (``benchmarks/RESULTS.md``, session 24)."""
+    steps = 360
+    env = make_env(task="square", start_qpos=ALIGNED_20MM, hole_tilt_error=math.radians(1.0),
+                   admittance=True, contact_friction=0.3, max_episode_steps=1000)
+    slow = dict(slow_bore_depth=0.02, slow_bore_speed=0.0001)
+    plain = make_search(env, SearchConfig(**slow))
+    follow = make_search(env, SearchConfig(follow_wall=0.2, follow_depth=0.02, **slow))
+    follows = jnp.asarray([False, True])
+
+    @functools.partial(jax.jit, compiler_options=env.compiler_options)
+    def run(keys):
+        def body(state, _):
+            action = jax.vmap(lambda s, f: jnp.where(f, follow(s), plain(s)))(state, follows)
+            state = jax.vmap(env.step)(state, action)
+            return state, (state.done, state.metrics["orientation_error"], state.metrics["depth"])
+        return jax.lax.scan(body, jax.vmap(env.reset)(keys), None, length=steps)[1]
+
+    key = jax.random.PRNGKey(0)
+    done, angle, depth = jax.device_get(run(jnp.stack([key, key])))
+    angle = np.degrees(angle)
+    live = [slice(0, np.flatnonzero(done[:, i])[0] if done[:, i].any() else steps) for i in range(2)]
+    assert not done[:, 1].any(), "the follower's episode ended early"
+    assert depth[live[1], 1].max() > 0.04, depth[live[1], 1].max()
+    assert angle[live[0], 0].min() > 0.95, angle[live[0], 0].min()  # the plain search never turns
+    assert angle[-1, 1] < 0.85, angle[-1, 1]
+
+
 def test_search_slows_in_the_bore_below_its_slow_depth():
     """``slow_bore_depth``: the search's descent in the bore is ``bore_speed`` down to that depth
     and ``slow_bore_speed`` below it (kinematic toy, exact pose: no contact changes the motion)."""

@@ -15,11 +15,14 @@ Examples:
     python eval.py --checkpoint checkpoints/dmddpg_square_rl_cpu_anywhere --experiment 5 --trials 64
     python eval.py --policy expert search --pose-error-mm 1 --trials 8     # hole 1 mm off
     python eval.py --checkpoint runs/dmddpg_square --policy checkpoint expert search --robustness
+    python eval.py --policy search --env admittance=true --search follow_wall=0.2 \
+        --search slow_bore_depth=0.002 --pose-error-deg 1 --trials 4 --max-steps 2500   # a tilted bore
 
 --pose-error-mm X / --pose-error-deg Y move the physical hole off the pose the policies are told by
 exactly X mm sideways and Y degrees of axis tilt, in a direction drawn per trial. --robustness runs
 the grid of such errors (lateral 0, 0.25, 0.5, 1, 2 mm; angular 0, 0.5, 1, 2 deg) for every policy
-and writes the robustness table instead of Table 4.
+and writes the robustness table instead of Table 4. --search FIELD=VALUE sets the search's
+``SearchConfig`` (mjx_assembly/env/search.py), recorded in eval.json.
 
 Writes OUT/eval.json (every figure, with the env config and checkpoint it came from), OUT/eval.md
 (the tables in markdown) and OUT/trials.csv (one row per trial). OUT defaults to a new folder
@@ -39,6 +42,7 @@ import numpy as np
 
 from mjx_assembly.cli_fields import OneLineParser, parse_assignments
 from mjx_assembly.env.assembly import make_env
+from mjx_assembly.env.search import SearchConfig, make_search
 from mjx_assembly.configs import ConfigError
 from mjx_assembly.env.config import EXPERIMENTS, PAPER_EXPERIMENTS, EnvConfig
 from mjx_assembly.eval.config import EvalConfig, EvalError, eval_env_config
@@ -97,6 +101,9 @@ def build_parser() -> OneLineParser:
     p.add_argument("--env", action="append", default=[], metavar="FIELD=VALUE",
                    help="set an EnvConfig field for every policy after the test conditions, e.g. "
                         "--env admittance=true --env hole_chamfer=0.001 (repeatable; JSON values)")
+    p.add_argument("--search", action="append", default=[], metavar="FIELD=VALUE",
+                   help="set a SearchConfig field of --policy search (mjx_assembly/env/search.py), "
+                        "e.g. --search follow_wall=0.2 (repeatable; JSON values)")
     p.add_argument("--train-conditions", action="store_true",
                    help="keep the run's start pose noise and tilt/yaw randomization instead of the "
                         "paper's test conditions")
@@ -132,6 +139,12 @@ def _check_args(parser: OneLineParser, args) -> None:
         if not 0.0 <= getattr(args, name) < float("inf"):
             parser.error(f"--{name.replace('_', '-')} must be a finite number >= 0, got {getattr(args, name)}")
     args.env = parse_assignments(parser, args.env, "--env")
+    if args.search and "search" not in args.policy:
+        parser.error("--search sets the force-guided search: it needs --policy search")
+    try:
+        args.search = SearchConfig(**dict(parse_assignments(parser, args.search, "--search")))
+    except TypeError as e:
+        parser.error(f"--search: {e}")
     if args.robustness is None:
         for name in ("robustness_mm", "robustness_deg"):
             if getattr(args, name) is not None:
@@ -209,6 +222,8 @@ def main(argv: list[str] | None = None) -> int:
                     else:
                         env_cfg = run_cfg = _with_pose_error(env_cfg, args)
                     env = make_env(run_cfg)
+                    if job["kind"] == "search":
+                        make_search(env, job["search_config"])  # its settings against the env's
                 except (ConfigError, TypeError) as err:
                     sys.stderr.write(f"eval.py: error: {job['label']}: {err}\n")
                     return 2
@@ -219,6 +234,8 @@ def main(argv: list[str] | None = None) -> int:
                 base = {"label": job["label"], "policy": job["kind"], "run": job["run_dir"],
                         "checkpoint_step": job["step"], "task": task, "experiment": e,
                         "train_config": job["train_config"], "seeds": job["seeds"]}
+                if job["kind"] == "search":
+                    base["search_config"] = dataclasses.asdict(job["search_config"])
                 if args.robustness:
                     sizes, cell = robustness.trial_sizes(cells, eval_config.trials)
                     grid = dataclasses.replace(eval_config, trials=len(sizes))
@@ -330,7 +347,8 @@ def _plan(args) -> list[dict]:
             tasks = _tasks(args.task, "square")
         jobs.append({"kind": kind, "label": display_name(kind), "run": None,
                      "run_dir": None, "step": None, "base": base, "tasks": tasks, "seeds": [0],
-                     "train_config": None})
+                     "train_config": None,
+                     "search_config": args.search if kind == "search" else None})
     return jobs
 
 
@@ -355,7 +373,8 @@ def _evaluate(job: dict, env, hole_env, eval_config, compiled: dict, progress: s
     actor's parameters are an argument of it, for the run's next seed. ``progress``: the label of
     a compile line and progress bar. ``pose_error``: per-trial pose error sizes (a robustness
     grid)."""
-    scripted = {"expert": expert_policy, "search": search_policy}
+    scripted = {"expert": expert_policy,
+                "search": lambda env: search_policy(env, job["search_config"])}
 
     def run(seed):
         policy = scripted[job["kind"]](env) if seed is None else job["run"].policy(seed)

@@ -10,10 +10,12 @@ it pecks: the moment of that push says on which side of the shaft the face is, a
 lifts the shaft clear and moves it ``peck_step`` away from that side, all within one step, so the
 step ends without contact and no sliding friction is ever released. Inside the bore it descends at
 ``bore_speed``, yielding sideways to a lateral push and turning about the tip to a moment, and backs
-off when a force or moment rate nears the limit.
+off when a force or moment rate nears the limit. With ``follow_wall`` (admittance mode) it also
+leans the shaft towards a tilted bore's wall as that wall pushes the compliant tip aside.
 
-It reads only what a cell has: the servo targets, the joint angles, the observed hole pose and the
-F/T reading (noise included); never the physical hole. It keeps no memory: every phase follows
+It reads only what a cell has: the servo targets, the joint angles, the observed hole pose, the
+F/T reading (noise included) and, with ``follow_wall``, the admittance loop's own offset; never
+the physical hole. It keeps no memory: every phase follows
 from the pose and the reading, so it is a ``policy(state) -> action`` like the expert, and serves
 as a demonstrator as well.
 """
@@ -26,6 +28,7 @@ import math
 import jax
 import jax.numpy as jnp
 
+from mjx_assembly.configs import ConfigError
 from mjx_assembly.env import kinematics
 from mjx_assembly.env.assembly import AssemblyEnv, State, full_float32
 from mjx_assembly.env.expert import ExpertConfig, make_expert
@@ -84,12 +87,30 @@ class SearchConfig:
     back_off: float = 0.6
     """Share of the collision test's force or moment rate at which the descent reverses."""
 
+    follow_wall: float = 0.0
+    """Gain of the tilt follower in the bore (0: off; needs ``EnvConfig.admittance``). A tilted
+    bore's wall pushes the tip aside as the shaft descends, and the admittance yields to it by an
+    offset of a few micrometres. Each step the shaft turns about the point where its axis
+    crosses the observed entrance so that the target tip moves this share of that offset: the
+    axis leans towards the bore's (the turn capped at ``max_turn``). With ``slow_bore_depth``
+    it is the search that copes with an angular error (``benchmarks/RESULTS.md``, session 24)."""
+
+    follow_depth: float = 0.0
+    """Depth below the observed entrance, m, from which the tilt follower acts. The follower
+    cannot tell a tilted wall's push from what a peck on the top face left in the admittance's
+    offset (~0.09 mm, fading at the admittance's K / D, 0.05 per second by default, against the
+    ~5 µm a followed wall holds); following that residue leans the shaft into the bore's wall.
+    A centred shaft meets a wall tilted by up to 1° no higher than 23 mm down."""
+
 
 def make_search(env: AssemblyEnv, config: SearchConfig | None = None,
                 expert_config: ExpertConfig | None = None):
     """Returns ``policy(state) -> action`` (unbatched; vmap it)."""
     cfg = config or SearchConfig()
     c = env.config
+    if cfg.follow_wall > 0 and not c.admittance:
+        raise ConfigError("SearchConfig.follow_wall reads the admittance's offset: it needs "
+                         "EnvConfig.admittance")
     touch = cfg.touch_speed or (0.0002 if c.admittance else 0.00005)
     bore = cfg.bore_speed
     touch_force = max(cfg.touch_force, 4.0 * c.ft_noise_force)
@@ -142,6 +163,20 @@ def make_search(env: AssemblyEnv, config: SearchConfig | None = None,
         turn = cfg.rotational_compliance * moment_tip * jnp.array([1.0, 1.0, 0.0])
         turn = turn * jnp.minimum(1.0, cfg.max_turn / (jnp.linalg.norm(turn) + 1e-12))
         turn = jnp.where(wall, turn, 0.0)
+        if cfg.follow_wall > 0:
+            # Turn about the entrance crossing, not the tip: at the tip the wall is already
+            # touching, and a turn about it would swing the shaft into the entrance's far side.
+            axis_now = hole_rot.T @ ref_rot[:, 2]
+            r = axis_now * (rel[2] / axis_now[2])  # entrance crossing -> target tip
+            # The admittance's own offset: it moves only under a contact wrench, where the
+            # encoders' tip against the target also carries the servos' tracking error.
+            offset = hole_rot.T @ state.info["compliance"][:3]
+            offset = offset - axis_now * (axis_now @ offset)
+            w = jnp.cross(r, cfg.follow_wall * offset) / jnp.maximum(r @ r, 1e-6)
+            w = w * jnp.minimum(1.0, cfg.max_turn / (jnp.linalg.norm(w) + 1e-12))
+            follow = in_bore & (rel_tip[2] < -cfg.follow_depth)
+            turn = jnp.where(follow, w, turn)
+            lateral = lateral + jnp.where(follow, jnp.cross(w, r)[:2], 0.0)
         # A rate near the limit: stop pushing and back out a little.
         dz = jnp.where(rates_high & ~on_face, touch, dz)
         # Above the bore hold the observed axis' orientation; in it only the bore turns the shaft.

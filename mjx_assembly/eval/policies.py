@@ -17,7 +17,7 @@ from mjx_assembly.agents.algorithms import layout_for_env, make_model
 from mjx_assembly.configs import ConfigError
 from mjx_assembly.env.assembly import make_env
 from mjx_assembly.env.expert import make_expert
-from mjx_assembly.env.search import make_search
+from mjx_assembly.env.search import SearchConfig, make_search
 from mjx_assembly.eval.config import EvalError
 from mjx_assembly.eval.rollout import ActorPolicy, Policy
 from mjx_assembly.names import display_name
@@ -162,6 +162,6 @@ def expert_policy(env) -> Policy:
     return make_expert(env)
 
 
-def search_policy(env) -> Policy:
+def search_policy(env, config: SearchConfig | None = None) -> Policy:
     """The scripted expert with a force-guided search at the hole (``env.search``)."""
-    return make_search(env)
+    return make_search(env, config)
