@@ -287,6 +287,8 @@ def test_bad_options_exit_2(capsys, tmp_path):
     assert ".gif or .mp4" in _one_line_error(capsys, ["--video", "out.avi"])
     assert "needs --policy search" in _one_line_error(capsys, ["--search", "follow_wall=0.2"])
     assert "no_such_field" in _one_line_error(capsys, ["--policy", "search", "--search", "no_such_field=1"])
+    assert "follow_wall must be >= 0" in _one_line_error(capsys, ["--policy", "search", "--search", "follow_wall=-1"])
+    assert "follow_depth" in _one_line_error(capsys, ["--policy", "search", "--search", "follow_depth=deep"])
     assert "needs EnvConfig.admittance" in _one_line_error(
         capsys, ["--policy", "search", "--backend", "kinematic", "--trials", "1", "--search",
                  "follow_wall=0.2", "--out", str(tmp_path / "refused")])

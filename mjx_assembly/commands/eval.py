@@ -42,9 +42,9 @@ import numpy as np
 
 from mjx_assembly.cli_fields import OneLineParser, parse_assignments
 from mjx_assembly.env.assembly import make_env
-from mjx_assembly.env.search import SearchConfig, make_search
 from mjx_assembly.configs import ConfigError
 from mjx_assembly.env.config import EXPERIMENTS, PAPER_EXPERIMENTS, EnvConfig
+from mjx_assembly.env.search import SearchConfig, make_search
 from mjx_assembly.eval.config import EvalConfig, EvalError, eval_env_config
 from mjx_assembly.eval import robustness
 from mjx_assembly.eval.policies import expert_policy, load_run, search_policy
@@ -143,7 +143,7 @@ def _check_args(parser: OneLineParser, args) -> None:
         parser.error("--search sets the force-guided search: it needs --policy search")
     try:
         args.search = SearchConfig(**dict(parse_assignments(parser, args.search, "--search")))
-    except TypeError as e:
+    except (TypeError, ConfigError) as e:
         parser.error(f"--search: {e}")
     if args.robustness is None:
         for name in ("robustness_mm", "robustness_deg"):

@@ -28,7 +28,7 @@ import math
 import jax
 import jax.numpy as jnp
 
-from mjx_assembly.configs import ConfigError
+from mjx_assembly.configs import ConfigError, check_numbers
 from mjx_assembly.env import kinematics
 from mjx_assembly.env.assembly import AssemblyEnv, State, full_float32
 from mjx_assembly.env.expert import ExpertConfig, make_expert
@@ -101,6 +101,12 @@ class SearchConfig:
     offset (~0.09 mm, fading at the admittance's K / D, 0.05 per second by default, against the
     ~5 µm a followed wall holds); following that residue leans the shaft into the bore's wall.
     A centred shaft meets a wall tilted by up to 1° no higher than 23 mm down."""
+
+    def __post_init__(self):
+        check_numbers(self)
+        for name in ("follow_wall", "follow_depth"):
+            if getattr(self, name) < 0:
+                raise ConfigError(f"SearchConfig.{name} must be >= 0, got {getattr(self, name)}")
 
 
 def make_search(env: AssemblyEnv, config: SearchConfig | None = None,
