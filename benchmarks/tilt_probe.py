@@ -37,7 +37,7 @@ def main() -> None:
     p.add_argument("--slow-speed", type=float, default=0.04, help="mm/step")
     p.add_argument("--follow-wall", type=float, default=0.0, help="SearchConfig.follow_wall")
     p.add_argument("--search", action="append", default=[], metavar="FIELD=VALUE",
-                   help="SearchConfig override")
+                   help="SearchConfig override, as eval.py's --search")
     p.add_argument("--trials", type=int, default=4)
     p.add_argument("--steps", type=int, default=1000, help="step limit (EnvConfig's default: 100 s)")
     p.add_argument("--last", type=int, default=3, help="steps printed before each trial's end")
@@ -53,7 +53,7 @@ def main() -> None:
           f"limits {env.config.force_rate_limit} N/s, {env.config.torque_rate_limit} N·m/s")
     slow = {} if args.slow_depth is None else dict(slow_bore_depth=args.slow_depth * 1e-3,
                                                     slow_bore_speed=args.slow_speed * 1e-3)
-    search_over = {k: float(v) for k, v in (a.split("=") for a in args.search)}
+    search_over = dict(parse_assignments(p, args.search, "--search"))
     for speed in (float(v) for v in args.speeds.split(",")):
         policy = make_search(env, SearchConfig(bore_speed=speed * 1e-3, follow_wall=args.follow_wall,
                                                **slow, **search_over))

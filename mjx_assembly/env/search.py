@@ -131,6 +131,7 @@ def make_search(env: AssemblyEnv, config: SearchConfig | None = None,
         q_ref = state.info["target"]
         ref_pos, ref_rot = kinematics.tip_pose(q_ref)
         rel = hole_rot.T @ (ref_pos - hole_pos)
+        axis = hole_rot.T @ ref_rot[:, 2]  # the shaft's (target) axis in the observed hole frame
         tip_pos, tip_rot = kinematics.tip_pose(env.joint_angles(state))
         rel_tip = hole_rot.T @ (tip_pos - hole_pos)
         reading, rate = env.wrench_reading(state)
@@ -167,19 +168,16 @@ def make_search(env: AssemblyEnv, config: SearchConfig | None = None,
         lateral = jnp.where(wall, jnp.clip(cfg.lateral_compliance * push[:2], -bore, bore), lateral)
         moment_tip = moment + jnp.cross(jnp.array([0.0, 0.0, lever]), push)
         turn = cfg.rotational_compliance * moment_tip * jnp.array([1.0, 1.0, 0.0])
-        turn = turn * jnp.minimum(1.0, cfg.max_turn / (jnp.linalg.norm(turn) + 1e-12))
-        turn = jnp.where(wall, turn, 0.0)
+        turn = jnp.where(wall, _capped(turn, cfg.max_turn), 0.0)
         if cfg.follow_wall > 0:
             # Turn about the entrance crossing, not the tip: at the tip the wall is already
             # touching, and a turn about it would swing the shaft into the entrance's far side.
-            axis_now = hole_rot.T @ ref_rot[:, 2]
-            r = axis_now * (rel[2] / axis_now[2])  # entrance crossing -> target tip
+            r = axis * (rel[2] / axis[2])  # entrance crossing -> target tip
             # The admittance's own offset: it moves only under a contact wrench, where the
             # encoders' tip against the target also carries the servos' tracking error.
             offset = hole_rot.T @ state.info["compliance"][:3]
-            offset = offset - axis_now * (axis_now @ offset)
-            w = jnp.cross(r, cfg.follow_wall * offset) / jnp.maximum(r @ r, 1e-6)
-            w = w * jnp.minimum(1.0, cfg.max_turn / (jnp.linalg.norm(w) + 1e-12))
+            offset = offset - axis * (axis @ offset)
+            w = _capped(jnp.cross(r, cfg.follow_wall * offset) / jnp.maximum(r @ r, 1e-6), cfg.max_turn)
             follow = in_bore & (rel_tip[2] < -cfg.follow_depth)
             turn = jnp.where(follow, w, turn)
             lateral = lateral + jnp.where(follow, jnp.cross(w, r)[:2], 0.0)
@@ -188,10 +186,14 @@ def make_search(env: AssemblyEnv, config: SearchConfig | None = None,
         # Above the bore hold the observed axis' orientation; in it only the bore turns the shaft.
         align = jnp.where(in_bore, 0.0, 1.0) * (hole_rot.T @ kinematics.rotation_error_vector(ref_rot, hole_rot))
         # Descend along the shaft's own axis, which the bore may have turned from the observed one.
-        axis = hole_rot.T @ ref_rot[:, 2]
         delta = jnp.concatenate([lateral, jnp.zeros(1)]) + dz * jnp.where(in_bore, axis, jnp.array([0.0, 0.0, 1.0]))
         twist = jnp.concatenate([hole_rot @ delta, hole_rot @ (turn + align)])
         searching = near & entering
         return jnp.where(searching, env.action_of_twist(twist, q_ref, hole_pos, hole_rot), expert(state))
 
     return policy
+
+
+def _capped(turn: jax.Array, limit: float) -> jax.Array:
+    """``turn`` (a rotation vector) shortened to at most ``limit`` rad, direction kept."""
+    return turn * jnp.minimum(1.0, limit / (jnp.linalg.norm(turn) + 1e-12))
