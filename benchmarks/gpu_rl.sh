@@ -7,6 +7,9 @@
 #   bash benchmarks/gpu_rl.sh anywhere           # issue 18 item 7: the hole anywhere, critic layer
 #                                                # norm, actor snapshots; the step chosen on the toy's
 #                                                # eval-seed-8 poses, evaluated on MJX on seed 7's
+#   bash benchmarks/gpu_rl.sh uncertain          # issue 18 item 5: gpu_rl on MJX with the hole pose
+#                                                # error, the wrench observed and F/T noise; the
+#                                                # robustness grid beside the expert and the search
 #   bash benchmarks/gpu_rl.sh ppo                # brax's PPO on the gpu_rl env (benchmarks/brax_ppo.py),
 #                                                # one process per task and seed; needs the ppo extra
 #                                                # (wheels: brax, jaxopt, ml_collections, pyyaml)
@@ -150,6 +153,46 @@ case "$stage" in
       split_job "$j"
       echo "anywhere $task seed $s, chosen $(tail -n 1 $OUT/runs/any_${task}_s$s/sweep_seed8.jsonl), MJX on seed 7:"
       grep -v "^Failed to import" "$OUT/eval_any_${task}_s$s.log" | grep "succeeded\|rror"
+    done
+    ;;
+  uncertain)
+    # Issue 18 item 5. gpu_rl on MJX contact physics (the toy has no wrench) with the hole's pose
+    # error drawn per episode (uniform within ±1 mm and ±1°), the wrench and its last 4 readings
+    # in the observation, F/T noise of 1 N, the admittance mode at friction 0.3: the setting in
+    # which the search copes with each error alone (RESULTS.md, session 24). One train.py per
+    # task and seed; then one eval.py per run: the robustness grid (GRID: cross or full) of the
+    # learned actor, the expert and the search with its tilt follower, side by side, same env
+    # and noise.
+    env_flags="--env admittance=true --env contact_friction=0.3"
+    learn_flags="$env_flags --env hole_lateral_error=0.001 --env hole_tilt_error=0.01745
+      --env pose_error_distribution=uniform --env obs_wrench=true --env obs_wrench_history=4
+      --env ft_noise_force=1.0"
+    search_flags="--search follow_wall=0.2 --search follow_depth=0.02 --search slow_bore_depth=0.002
+      --search slow_bore_speed=0.0001 --search touch_speed=0.00005"
+    task_seed_jobs square 1
+    for j in "${jobs[@]}"; do
+      split_job "$j"; run=runs/unc_${task}_s$s
+      XLA_PYTHON_CLIENT_MEM_FRACTION=$frac timeout $(( ${LEARN_SECONDS:-240} + 200 )) python train.py \
+        --preset gpu_rl --backend mjx --task $task --seed $s --out $run --overwrite --no-progress \
+        --max-seconds ${LEARN_SECONDS:-240} --checkpoint-every 100000 $learn_flags ${EXTRA:-} \
+        > "$OUT/unc_${task}_s$s.log" 2>&1 &
+    done
+    wait
+    mkdir -p "$OUT/runs"
+    for j in "${jobs[@]}"; do
+      split_job "$j"; run=runs/unc_${task}_s$s; d=$OUT/runs/unc_${task}_s$s
+      echo "uncertain $task seed $s:"; grep -v "^Failed to import" "$OUT/unc_${task}_s$s.log" | tail -n 3
+      mkdir -p $d; cp $run/config.json $run/metrics.jsonl $d/
+      python -m mjx_assembly.eval.export $run $d/policy > /dev/null &&
+        XLA_PYTHON_CLIENT_MEM_FRACTION=${EVAL_MEM_FRACTION:-0.1} timeout ${EVAL_SECONDS:-240} python eval.py \
+        --checkpoint $d/policy --policy checkpoint expert search --backend mjx \
+        --robustness ${GRID:-cross} --trials ${TRIALS:-64} --max-steps ${MAX_STEPS:-1500} \
+        --env ft_noise_force=1.0 $search_flags --out $d/policy/robust_mjx > "$OUT/robust_${task}_s$s.log" 2>&1 &
+    done
+    wait
+    for j in "${jobs[@]}"; do
+      split_job "$j"
+      echo "robustness $task seed $s:"; grep -v "^Failed to import" "$OUT/robust_${task}_s$s.log" | tail -n 30
     done
     ;;
   ppo)
