@@ -250,6 +250,28 @@ def test_cartesian_actions_move_the_tip_along_the_hole_axes():
         make_env(task="square", action_space="cartesian", max_translation_step=0.2)
 
 
+def test_cartesian_action_of_twist_makes_the_step_of_the_asked_damping():
+    """The reward-only presets solve a Cartesian action with damping 0.01 (``cartesian_damping``),
+    which shortens the expert's twist along the arm's weak directions (its descent then drifted
+    into the wall: 8/8 collisions on the toy in ``gpu_rl``'s env). ``action_of_twist(...,
+    damping=d)`` picks the action whose joint step under the env's damping is the damped
+    least-squares step at d, against numpy's solve in float64."""
+    env = make_env(task="square", backend="kinematic", action_space="cartesian", cartesian_damping=0.01)
+    state = env.reset(jax.random.PRNGKey(0))
+    q, hole_pos, hole_rot = state.info["target"], state.info["hole_pos"], state.info["hole_rot"]
+    twist = jnp.concatenate([hole_rot @ jnp.array([0.0001, -0.00005, -0.0002]),
+                             hole_rot @ jnp.array([0.0002, 0.0004, 0.0])])
+    jac = np.asarray(kinematics.tip_jacobian(q), np.float64)
+    t = np.asarray(twist, np.float64)
+    dls = lambda d: np.linalg.solve(jac.T @ jac + d * np.eye(6), jac.T @ t)
+    step = lambda a: np.asarray(env.joint_step_of(a, q, hole_pos, hole_rot), np.float64)
+    asked = step(env.action_of_twist(twist, q, hole_pos, hole_rot, damping=1e-4))
+    np.testing.assert_allclose(asked, dls(1e-4), rtol=1e-3, atol=1e-7)
+    own = step(env.action_of_twist(twist, q, hole_pos, hole_rot))  # default: the env's damping
+    np.testing.assert_allclose(own, dls(0.01), rtol=1e-3, atol=1e-7)
+    assert np.linalg.norm(own - asked) > 0.05 * np.linalg.norm(asked)  # the two differ
+
+
 def test_fine_lateral_step_near_the_hole_only():
     """fine_lateral_step: sideways action units are fine on the axis just above the entrance, ramp
     back to coarse beyond twice the radius, and the axial and rotational units never change."""

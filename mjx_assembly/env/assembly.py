@@ -543,12 +543,23 @@ class AssemblyEnv:
     def action_of_twist(self, twist: jax.Array, target: jax.Array, hole_pos: jax.Array,
                         hole_rot: jax.Array, damping: float | None = None) -> jax.Array:
         """The action that moves the tip by ``twist`` (world-frame [dp, dω]) as far as one step
-        allows, keeping its direction: the inverse of ``joint_step_of`` (used by the expert)."""
+        allows, keeping its direction: the inverse of ``joint_step_of`` (used by the expert).
+        The joint step it makes is the damped-least-squares one with ``damping`` (default: the
+        env's ``cartesian_damping``), in either action space."""
         c = self.config
+        damping = c.cartesian_damping if damping is None else damping
         if c.action_space == "joint":
-            damping = c.cartesian_damping if damping is None else damping
             return jnp.clip(_limited_joint_step(twist, target, damping, c.max_joint_step)
                             / c.max_joint_step, -1.0, 1.0)
+        if damping != c.cartesian_damping:
+            # The env solves a Cartesian action with its own damping d, which shortens the twist
+            # by sigma^2 / (sigma^2 + d) along each of the Jacobian's singular directions (at d
+            # 0.01, the reward-only presets', the expert's descent drifted into the wall: MJX
+            # collisions at 0 mm). The twist t + (d - damping) (J J^T + damping I)^-1 t is the one
+            # whose step under d equals the step of t under ``damping``.
+            jac = kinematics.tip_jacobian(target)
+            twist = twist + (c.cartesian_damping - damping) * jnp.linalg.solve(
+                jac @ jac.T + damping * jnp.eye(6, dtype=jac.dtype), twist)
         action = (jnp.concatenate([hole_rot.T @ twist[:3], hole_rot.T @ twist[3:]])
                   / self.twist_per_action(target, hole_pos, hole_rot))
         # Shrink the whole twist into the box rather than clipping each axis, so it keeps pointing

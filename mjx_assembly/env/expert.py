@@ -46,7 +46,8 @@ class ExpertConfig:
     """How far past the success depth the descent aims, m (4 mm above the bottom)."""
 
     damping: float = 1e-4
-    """Damped-least-squares regularisation (joint actions; Cartesian actions use the env's)."""
+    """Damped-least-squares regularisation of the expert's joint steps, in either action space
+    (a Cartesian action is chosen so that the env's own ``cartesian_damping`` yields this step)."""
 
     position_bias: tuple[float, float] = (0.0, 0.0)
     """Deliberate lateral offset (hole frame x, y) of every goal, m: a misaligned expert for tests."""

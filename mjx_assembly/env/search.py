@@ -120,8 +120,9 @@ def make_search(env: AssemblyEnv, config: SearchConfig | None = None,
     touch = cfg.touch_speed or (0.0002 if c.admittance else 0.00005)
     bore = cfg.bore_speed
     touch_force = max(cfg.touch_force, 4.0 * c.ft_noise_force)
-    depth_goal = c.success_depth + (expert_config or ExpertConfig()).overshoot
-    expert = make_expert(env, expert_config)
+    expert_cfg = expert_config or ExpertConfig()
+    depth_goal = c.success_depth + expert_cfg.overshoot
+    expert = make_expert(env, expert_cfg)
     lever = kinematics.TIP_OFFSET  # sensor site to tip, along the shaft
     rate_limit = jnp.asarray([c.force_rate_limit] * 3 + [c.torque_rate_limit] * 3, jnp.float32)
 
@@ -189,7 +190,8 @@ def make_search(env: AssemblyEnv, config: SearchConfig | None = None,
         delta = jnp.concatenate([lateral, jnp.zeros(1)]) + dz * jnp.where(in_bore, axis, jnp.array([0.0, 0.0, 1.0]))
         twist = jnp.concatenate([hole_rot @ delta, hole_rot @ (turn + align)])
         searching = near & entering
-        return jnp.where(searching, env.action_of_twist(twist, q_ref, hole_pos, hole_rot), expert(state))
+        return jnp.where(searching, env.action_of_twist(twist, q_ref, hole_pos, hole_rot, damping=expert_cfg.damping),
+                         expert(state))
 
     return policy
 
