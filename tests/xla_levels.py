@@ -8,12 +8,6 @@ runs about as fast (level 0 made the default ``python train.py`` run take 192 s 
 The level moves results by float32 rounding only (30 MJX steps: joint angles within 3e-8 rad,
 rewards identical), and every test passes at 0, 1 and the default, the byte-identical and bit-exact
 comparisons included.
-
-Each of the suite's two workers (and each subprocess a test starts) also runs XLA's CPU ops on one
-thread (``--xla_cpu_multi_thread_eigen=false``): on 2 cores shared by two workers a second thread
-per process only contends, and the suite's programs are too small to split. Alone on the 2 cores
-the default ``python train.py`` run trained its 52 chunks in 87 s that way against 127 s with
-Eigen's thread pool (benchmarks/RESULTS.md, session 25).
 """
 
 from __future__ import annotations
@@ -24,7 +18,6 @@ import re
 _FLAG = "--xla_backend_optimization_level"
 COMPILE_BOUND = 0
 RUN_BOUND = 1
-_THREADS_FLAG = "--xla_cpu_multi_thread_eigen"
 
 
 def with_level(xla_flags: str, level: int) -> str:
@@ -34,14 +27,11 @@ def with_level(xla_flags: str, level: int) -> str:
 
 
 def set_suite_level(environ: dict) -> None:
-    """Put the suite's level and one-thread ops into ``environ["XLA_FLAGS"]``, each unless the
-    flags name it already (a developer's own, which is kept)."""
+    """Put the suite's level into ``environ["XLA_FLAGS"]`` unless it names a level already (a
+    developer's own, which is kept)."""
     flags = environ.get("XLA_FLAGS", "")
     if _FLAG not in flags:
-        flags = with_level(flags, COMPILE_BOUND)
-    if _THREADS_FLAG not in flags:
-        flags = f"{flags} {_THREADS_FLAG}=false"
-    environ["XLA_FLAGS"] = flags
+        environ["XLA_FLAGS"] = with_level(flags, COMPILE_BOUND)
 
 
 def run_bound_env() -> dict:
