@@ -8,7 +8,9 @@
 # Carry `.whl` (and `.whl/ppo` for the ppo stage): see RESULTS.md's queue.
 set -u
 back=${OUT:?run this on the device, where OUT is set}
-export OUT=/tmp/o; mkdir -p "$OUT"
+# A warm machine keeps /tmp from the previous call: start clean, or its evaluations refuse to
+# overwrite the last call's (session 26) and the pack mixes both calls.
+export OUT=/tmp/o; rm -rf "$OUT"; mkdir -p "$OUT"
 pack() { (cd /tmp && tar czf "$back/.all.tgz" o 2>/dev/null && mv -f "$back/.all.tgz" "$back/all.tgz"); }
 ( while sleep 15; do pack; done ) &
 packer=$!

@@ -13,22 +13,25 @@
 #   bash benchmarks/gpu_rl.sh ppo                # brax's PPO on the gpu_rl env (benchmarks/brax_ppo.py),
 #                                                # one process per task and seed; needs the ppo extra
 #                                                # (wheels: brax, jaxopt, ml_collections, pyyaml)
-# SECONDS_EACH, CHUNKS, BACKEND, TASK, TASKS, SEEDS, LEARN_SECONDS, TRIALS, EXTRA, VARIANT come from the
+# SECONDS_EACH, CHUNKS, BACKEND, TASK, TASKS, SEEDS, SEED_LIST, LEARN_SECONDS, TRIALS, EXTRA, VARIANT come from the
 # environment; MEM_TOTAL (default 0.9) is the share of GPU memory the sweep's processes split, so that
 # a learn stage can run beside a sweep with XLA_PYTHON_CLIENT_MEM_FRACTION set to the rest.
 set -u
 OUT=${OUT:-/tmp/out}; mkdir -p "$OUT"
 export PYTHONUNBUFFERED=1 JAX_COMPILATION_CACHE_DIR=$PWD/.jaxcache JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS=1
 stage=$1; shift
-# The per-process stages run one process per "TASK:SEED" of TASKS x 0..SEEDS-1 (defaults given per
-# stage), each with an equal share `frac` of MEM_TOTAL of the GPU memory.
+# The per-process stages run one process per "TASK:SEED" of TASKS x 0..SEEDS-1 (or x SEED_LIST, e.g.
+# "1 2"; defaults given per stage), each with an equal share `frac` of MEM_TOTAL of the GPU memory.
 task_seed_jobs() {  # DEFAULT_TASKS DEFAULT_SEEDS
   jobs=(); for task in ${TASKS:-$1}; do
-    for s in $(seq 0 $(( ${SEEDS:-$2} - 1 ))); do jobs+=("$task:$s"); done
+    for s in ${SEED_LIST:-$(seq 0 $(( ${SEEDS:-$2} - 1 )))}; do jobs+=("$task:$s"); done
   done
   frac=$(python -c "print(round(${MEM_TOTAL:-0.9} / ${#jobs[@]}, 3))")
 }
 split_job() { task=${1%%:*}; s=${1##*:}; }  # "TASK:SEED" -> task, s
+# An export compiles a little on the GPU; without a memory fraction each of the parallel ones
+# claims 75% of it and all but the first die of CUDA_ERROR_OUT_OF_MEMORY (session 26, learn_par).
+export_actor() { XLA_PYTHON_CLIENT_MEM_FRACTION=${EXPORT_MEM_FRACTION:-0.05} python -m mjx_assembly.eval.export "$@"; }
 case "$stage" in
   sweep)
     # One process per variant on the one GPU: the toy's small kernels leave it mostly idle, so
@@ -61,7 +64,7 @@ case "$stage" in
       --task "$task" --num-seeds ${SEEDS:-3} --out "$run" --overwrite --no-progress --max-seconds ${LEARN_SECONDS:-240} \
       ${EXTRA:-} > "$OUT/learn_$task.log" 2>&1
     echo "learn rc=$?"; grep -v "^Failed to import" "$OUT/learn_$task.log" | tail -n 4
-    python -m mjx_assembly.eval.export "$run" "$OUT/rl_${task}_policy"
+    export_actor "$run" "$OUT/rl_${task}_policy"
     mkdir -p "$OUT/learn_run"; cp "$run/config.json" "$run/metrics.jsonl" "$OUT/learn_run/"
     # The seeds' evals side by side: each compiles its own MJX rollout, mostly on the host's CPUs.
     for s in $(seq 0 $(( ${SEEDS:-3} - 1 ))); do
@@ -94,7 +97,7 @@ case "$stage" in
       job "$j"
       echo "learn $task seed $s:"; grep -v "^Failed to import" "$OUT/learn_${task}_s$s.log" | tail -n 3
       mkdir -p "$OUT/runs/run_${task}_s$s"; cp "$run/config.json" "$run/metrics.jsonl" "$OUT/runs/run_${task}_s$s/"
-      python -m mjx_assembly.eval.export "$run" "$OUT/runs/policy_${task}_s$s" > /dev/null &
+      export_actor "$run" "$OUT/runs/policy_${task}_s$s" > /dev/null &
     done
     wait
     # Each eval compiles its own MJX rollout, mostly on the host's CPUs.
@@ -143,7 +146,7 @@ case "$stage" in
       split_job "$j"; run=runs/any_${task}_s$s; d=$OUT/runs/any_${task}_s$s
       step=$(python -c "import json,sys; print(json.loads(open(sys.argv[1]).readlines()[-1])['chosen'])" \
              $d/sweep_seed8.jsonl) || { echo "no sweep for $task seed $s"; continue; }
-      python -m mjx_assembly.eval.export $run/snapshots $d/policy --step $step > /dev/null
+      export_actor $run/snapshots $d/policy --step $step > /dev/null
       XLA_PYTHON_CLIENT_MEM_FRACTION=${EVAL_MEM_FRACTION:-0.1} timeout ${EVAL_SECONDS:-240} python eval.py \
         --checkpoint $d/policy --backend mjx --experiment 5 --seed 7 --trials ${TRIALS:-256} \
         --out $d/policy/eval_mjx_seed7 > "$OUT/eval_any_${task}_s$s.log" 2>&1 &
@@ -183,7 +186,7 @@ case "$stage" in
       split_job "$j"; run=runs/unc_${task}_s$s; d=$OUT/runs/unc_${task}_s$s
       echo "uncertain $task seed $s:"; grep -v "^Failed to import" "$OUT/unc_${task}_s$s.log" | tail -n 3
       mkdir -p $d; cp $run/config.json $run/metrics.jsonl $d/
-      python -m mjx_assembly.eval.export $run $d/policy > /dev/null &&
+      export_actor $run $d/policy > /dev/null &&
         XLA_PYTHON_CLIENT_MEM_FRACTION=${EVAL_MEM_FRACTION:-0.1} timeout ${EVAL_SECONDS:-240} python eval.py \
         --checkpoint $d/policy --policy checkpoint expert search --backend mjx \
         --robustness ${GRID:-cross} --trials ${TRIALS:-64} --max-steps ${MAX_STEPS:-1500} \

@@ -380,6 +380,26 @@ def test_shipped_randomized_policy_generalizes(name, seed_index, backend, tmp_pa
     assert [r["outcome"] for r in rows] == ["success"] * (4 * trials), rows
 
 
+GPU_REWARD_ONLY = ("dmddpg_square_rl_gpu_mjx", "dmddpg_round_rl_gpu_mjx")
+"""Learnt from reward alone on MJX contact physics on one H200 (``gpu_rl``, seed 0, the hole pose
+drawn per episode; benchmarks/RESULTS.md, session 26): shipped with 256/256 of eval.py's MJX trials
+in each of experiments 1-4 there, and 32/32 in each on this CPU's toy."""
+
+
+@pytest.mark.parametrize("name", GPU_REWARD_ONLY)
+def test_shipped_gpu_reward_only_policies_assemble_on_a_cpu(name, tmp_path):
+    path = os.path.join(ROOT, "checkpoints", name)
+    config = json.load(open(os.path.join(path, "config.json")))["config"]
+    assert config["expert_fraction"] == 0 and config["agent"]["bc_weight"] == 0
+    assert config["env"]["backend"] == "mjx" and config["env"]["start_curriculum"]
+    out = tmp_path / "eval"
+    assert _eval_py().main(["--checkpoint", path, "--backend", "kinematic", "--trials", "16",
+                            "--experiment", "all", "--out", str(out)]) == 0
+    rows = list(csv.DictReader(open(out / "trials.csv")))
+    assert sorted({r["experiment"] for r in rows}) == ["1", "2", "3", "4"]
+    assert [r["outcome"] for r in rows] == ["success"] * 64, rows
+
+
 def test_shipped_reward_only_round_policy_assembles_on_the_toy(tmp_path):
     """The round hole learnt from reward alone (``cpu_rl``, hole pose drawn per episode, seed 0,
     480 chunks on the CPU; benchmarks/LEVERS_CPU.md, session 15): shipped with 32 / 32 / 32 / 29

@@ -22,7 +22,8 @@ from mjx_assembly.console import Ticker
 from mjx_assembly.eval import rollout
 from mjx_assembly.eval.config import EvalConfig
 from mjx_assembly.eval.policies import expert_policy
-from mjx_assembly.train.config import DEFAULT_CPU_OVERRIDES, DEFAULT_CPU_PRESET, preset
+from mjx_assembly.train.config import (DEFAULT_CPU_OVERRIDES, DEFAULT_CPU_PRESET, DEFAULT_GPU_OVERRIDES,
+                                       DEFAULT_GPU_PRESET, preset)
 from mjx_assembly.train.first_run import outcome_line
 from mjx_assembly.train.logs import MetricsWriter
 
@@ -144,12 +145,12 @@ def _greedy_rows(rates_counts):
 
 def test_outcome_line_pools_the_noise_free_episodes_of_recent_chunks():
     rows = _greedy_rows([(0.0, 2)] * 5 + [(None, 0), (1.0, 2)] * 5)  # the last 10: 5 x 2 episodes, all
-    line = outcome_line(rows, "runs/x", default_run=True)
+    line = outcome_line(rows, "runs/x", expected="expected on the toy: 100%")
     assert "noise-free success 100% over the last 10 chunks (10 episodes" in line
     assert "expected" in line and line.endswith("python eval.py --checkpoint runs/x")
-    line = outcome_line(_greedy_rows([([0.5, None], [2, 0]), ([1.0, 0.0], [2, 2])]), "r", False)
+    line = outcome_line(_greedy_rows([([0.5, None], [2, 0]), ([1.0, 0.0], [2, 2])]), "r")
     assert "noise-free success 50% over the last 2 chunks (6 episodes" in line and "expected" not in line
-    line = outcome_line([{"chunk": 1, "success_rate": 0.0}], "r", False)
+    line = outcome_line([{"chunk": 1, "success_rate": 0.0}], "r")
     assert "not measured" in line
 
 
@@ -163,6 +164,24 @@ def test_default_cpu_run_is_the_guided_preset_with_its_budget(capsys):
     assert "--preset cpu_guided --total-episodes=400 --greedy-fraction=0.125 --out /tmp/unused --seed 3" in out
     _, config, _, _ = train.resolve(["--out", "/tmp/unused", "--total-episodes", "7"])
     assert config.total_episodes == 7  # a given flag still wins
+
+
+def test_default_gpu_run_is_the_reward_only_preset_on_mjx(capsys, monkeypatch):
+    """With a GPU, ``python train.py`` trains from reward alone on MJX contact physics (issue 14
+    goal 8), and says which preset and budget it chose and how to run the paper's settings."""
+    monkeypatch.setattr(train, "_has_gpu", lambda: True)
+    _, config, name, _ = train.resolve(["--out", "/tmp/unused", "--task", "round"])
+    assert name == DEFAULT_GPU_PRESET == "gpu_rl"
+    assert config == preset("gpu_rl", task="round", **DEFAULT_GPU_OVERRIDES)
+    assert config.expert_fraction == 0 and config.agent.bc_weight == 0 and config.env.backend == "mjx"
+    assert config.greedy_fraction > 0 and config.env.start_curriculum
+    out = capsys.readouterr().out
+    assert "GPU found: running the reward-only 'gpu_rl' preset" in out
+    assert ("--preset gpu_rl --total-episodes=250000 --checkpoint-every=100 --out /tmp/unused "
+            "--task round") in out
+    assert "python train.py --preset paper --out /tmp/unused --task round" in out
+    _, config, name, _ = train.resolve(["--out", "/tmp/unused", "--preset", "paper"])
+    assert name == "paper" and config == preset("paper")  # a named preset wins on a GPU too
 
 
 @pytest.mark.slow

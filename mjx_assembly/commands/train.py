@@ -27,11 +27,11 @@ from mjx_assembly.env.assembly import make_env
 from mjx_assembly.configs import ConfigError
 from mjx_assembly.env.config import EXPERIMENTS, EnvConfig, experiment_settings
 from mjx_assembly.train.checkpoint import CheckpointError, Checkpointer, save_actor
-from mjx_assembly.train.config import (DEFAULT_CPU_OVERRIDES, DEFAULT_CPU_PRESET, PRESETS,
+from mjx_assembly.train.config import (DEFAULT_CPU_PRESET, DEFAULT_GPU_PRESET, PRESETS,
                                        TrainConfig, preset)
 from mjx_assembly.train.distributed import (DistributedError, check_devices, describe, make_mesh,
                                             make_sharded_train, maybe_initialize_distributed)
-from mjx_assembly.train.first_run import outcome_line, startup_line
+from mjx_assembly.train.first_run import default_run, outcome_line, startup_line
 from mjx_assembly.train.logs import MetricsWriter, Progress, read_metrics, summary
 from mjx_assembly.train.rundir import (SNAPSHOT_DIR, RunDirError, TermSignal, claim, read_stored_config,
                                        write_json)
@@ -65,7 +65,8 @@ def build_parser() -> OneLineParser:
                       formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--preset", choices=tuple(PRESETS), default=None,
                    help=" ".join(f"{k}: {v.doc}" for k, v in PRESETS.items())
-                   + f" Default: paper with a GPU, {DEFAULT_CPU_PRESET} without one.")
+                   + f" Default: {DEFAULT_GPU_PRESET} with a GPU, {DEFAULT_CPU_PRESET} without one, each "
+                   "with a first-run budget (the start-up line prints it).")
     group = p.add_argument_group("training settings (each defaults to the preset's value)")
     for flag, f in CONFIG_FLAGS.items():
         group.add_argument(flag, dest=f.field, type=_bool if f.type is bool else f.type, default=None,
@@ -185,15 +186,15 @@ def resolve(argv: list[str] | None = None):
         parser.error(_name_flag(str(e), sources))
     name = args.preset
     if name is None:
-        name = "paper" if _has_gpu() else DEFAULT_CPU_PRESET
-        if name == DEFAULT_CPU_PRESET:
-            given = {**DEFAULT_CPU_OVERRIDES, **given}
+        gpu = _has_gpu()
+        name, overrides, _ = default_run(gpu)
+        given = {**overrides, **given}
     try:
         config = preset(name, **given)
     except (ConfigError, TypeError) as e:
         parser.error(_name_flag(str(e), sources))
-    if args.preset is None and name == DEFAULT_CPU_PRESET:
-        print(startup_line(argv if argv is not None else sys.argv[1:]), flush=True)
+    if args.preset is None:
+        print(startup_line(argv if argv is not None else sys.argv[1:], gpu), flush=True)
     out = args.out or os.path.join(
         "runs", f"{config.agent.algo}_{config.env.task}_seed{config.seed}_{time.strftime('%Y%m%d-%H%M%S')}")
     return args, config, name, out
@@ -358,13 +359,16 @@ def main(argv: list[str] | None = None) -> int:
     if term.requested:
         print(f"train.py: stopped by SIGTERM after chunk {chunk}; continue with: python train.py "
               f"--out {out} --resume", flush=True)
-    default_run = args.preset is None and not args.resume and preset_name == DEFAULT_CPU_PRESET
-    if default_run:
-        print("train.py: full paper run on a GPU: python train.py --preset paper "
-              f"--algo {config.agent.algo} --task {config.env.task} "
-              f"--out runs/{config.agent.algo}_{config.env.task}",
-              flush=True)
-    print(outcome_line(rows, out, default_run), flush=True)
+    expected = None
+    if args.preset is None and not args.resume:
+        gpu = preset_name == DEFAULT_GPU_PRESET
+        expected = default_run(gpu)[2]
+        if not gpu:
+            print("train.py: full paper run on a GPU: python train.py --preset paper "
+                  f"--algo {config.agent.algo} --task {config.env.task} "
+                  f"--out runs/{config.agent.algo}_{config.env.task}",
+                  flush=True)
+    print(outcome_line(rows, out, expected), flush=True)
     return 0
 
 

@@ -434,15 +434,27 @@ PRESETS: dict[str, Preset] = {
 """Each named preset: its description (``train.py --help``) and the settings it changes from
 ``TrainConfig()``, by setting name."""
 
-# What ``python train.py`` runs without a GPU: the one place that names it, so that a better CPU
-# preset (e.g. a reward-only one) replaces it here. The budget makes that first run end, within a
-# few minutes on a CPU, with an actor that assembles, and noise-free envs report that honestly while
-# it trains (greedy_success_rate); both are flags like any other, shown in train.py's start-up line.
+# What ``python train.py`` runs with no --preset: the one place that names it. Each budget makes
+# that first run end, within minutes, with an actor that assembles, and noise-free envs report that
+# honestly while it trains (greedy_success_rate); both are flags like any other, shown in
+# train.py's start-up line.
+#
+# Without a GPU: the guided CPU preset (the reward-only cpu_rl takes ~14 min of a 2-core CPU and its
+# last checkpoint assembles in 4 seeds of 5; checkpoints/README.md, dmddpg_square_rl_cpu).
 DEFAULT_CPU_PRESET = "cpu_guided"
 DEFAULT_CPU_OVERRIDES: dict[str, Any] = {"total_episodes": 400, "greedy_fraction": 0.125}
 # Measured (benchmarks/LEVERS_CPU.md, "The default CPU run"): seeds 0, 1, 2.
 DEFAULT_CPU_EXPECTED = ("expected on the kinematic toy: 100% noise-free success from chunk 5-12 on, "
                         "and 32/32 of eval.py's deterministic trials (seeds 0-2 measured)")
+# With a GPU: reward only on MJX contact physics. 250,000 episodes is where the measured round-hole
+# run ended (271 s of training on one H200) and the square one had passed at chunk 66 (178 s), both
+# at >= 98% noise-free success; a checkpoint holds the whole learner state (1.25 GB with the 4 M
+# replay), so the run saves every 100 chunks and at its end (benchmarks/RESULTS.md, session 26).
+DEFAULT_GPU_PRESET = "gpu_rl"
+DEFAULT_GPU_OVERRIDES: dict[str, Any] = {"total_episodes": 250_000, "checkpoint_every": 100}
+DEFAULT_GPU_EXPECTED = ("measured on one H200: >= 90% noise-free success after 81-119 s of "
+                        "training (square seeds 0-1, round seed 0), then 256/256 of eval.py's trials "
+                        "on MJX in each of experiments 1-4 (square and round seed 0)")
 
 
 def preset(name: str, **settings: Any) -> TrainConfig:

@@ -1,0 +1,59 @@
+"""Per run, when the noise-free actor first solved the task and whether it kept it.
+
+    python benchmarks/learn_summary.py RUN_DIR [RUN_DIR ...]
+
+Reads each run's metrics.jsonl (a train.py run directory or an export). "Noise-free success" is
+``greedy_success_rate``: the envs that act with the online actor without exploration noise and
+always start at the paper's start pose. Per run and seed it prints the chunks, the first chunk at
+>= 90% with its training seconds (after compilation, as train.py logs them), episodes and env steps
+so far, the chunk whose curriculum difficulty first reached 1 (the paper's start), how many chunks
+after the first 90% fell below it and the lowest of them, the last three chunks and the mean over
+the last quarter.
+"""
+
+from __future__ import annotations
+
+import argparse
+
+import numpy as np
+
+from mjx_assembly.viz.plots import load_run, solved_at
+
+KEY = "greedy_success_rate"
+
+
+def summary(path: str) -> list[str]:
+    run = load_run(path)
+    m = run.metrics
+    lines = []
+    for s, hit in enumerate(solved_at(run, KEY, 0.9)):
+        g, chunks = m[KEY][s], m["chunk"][s]
+        label = f"{path} (seed index {s})" if run.num_seeds > 1 else path
+        head = (f"{label}: {len(g)} chunks, {m['wall_time'][s, -1]:.0f} s, "
+                f"{m['episodes'][s, -1]:.0f} episodes")
+        if hit is None:
+            lines.append(f"{head} | never >= 90% (best {np.nanmax(g):.2f})")
+            continue
+        j = int(np.flatnonzero(chunks == hit["chunk"])[0])
+        after = g[j + 1:][np.isfinite(g[j + 1:])]
+        top = np.flatnonzero(m["curriculum_difficulty"][s] >= 1.0) if "curriculum_difficulty" in m else []
+        lines.append(
+            f"{head} | >= 90% first at chunk {hit['chunk']:.0f}, {hit['wall_time']:.1f} s, "
+            f"{hit['episodes']:.0f} episodes, {hit['env_steps']:.0f} env steps"
+            f" | difficulty 1 at chunk {int(chunks[top[0]]) if len(top) else '-'}"
+            f" | below 90% after: {int(np.sum(after < 0.9))} of {after.size}"
+            f", lowest {after.min() if after.size else float('nan'):.2f}"
+            f" | last 3: {', '.join(f'{x:.2f}' for x in g[-3:])}"
+            f" | last quarter: {np.nanmean(g[-max(1, len(g) // 4):]):.3f}")
+    return lines
+
+
+def main(argv: list[str] | None = None) -> None:
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("runs", nargs="+")
+    for path in p.parse_args(argv).runs:
+        print("\n".join(summary(path)))
+
+
+if __name__ == "__main__":
+    main()
