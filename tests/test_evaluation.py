@@ -6,6 +6,7 @@ import importlib.util
 import json
 import math
 import os
+import shutil
 
 import jax
 import numpy as np
@@ -259,7 +260,6 @@ def _one_line_error(capsys, argv):
 
 
 def test_bad_checkpoints_exit_2_one_line(tiny_run, tmp_path, capsys):
-    import shutil
 
     run_dir, _, _ = tiny_run
     assert "no such run directory" in _one_line_error(capsys, ["--checkpoint", str(tmp_path / "nope")])
@@ -398,6 +398,24 @@ def test_shipped_gpu_reward_only_policies_assemble_on_a_cpu(name, tmp_path):
     rows = list(csv.DictReader(open(out / "trials.csv")))
     assert sorted({r["experiment"] for r in rows}) == ["1", "2", "3", "4"]
     assert [r["outcome"] for r in rows] == ["success"] * 64, rows
+
+
+def test_rebuilt_actor_checkpoint_equals_the_shipped_one(tmp_path):
+    """benchmarks/rebuild_actor_checkpoint.py, which made the orbax folders of the GPU_REWARD_ONLY
+    exports from their actor.npz, gives back the parameters a full export holds, leaf for leaf."""
+    spec = importlib.util.spec_from_file_location(
+        "rebuild_actor_checkpoint", os.path.join(ROOT, "benchmarks", "rebuild_actor_checkpoint.py"))
+    rebuild = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(rebuild)
+    shipped = os.path.join(ROOT, "checkpoints", "dmddpg_square_rl_cpu_anywhere")
+    copy = tmp_path / "export"
+    shutil.copytree(shipped, copy, ignore=shutil.ignore_patterns("checkpoints", "eval*"))
+    assert rebuild.main([str(copy)]) == 0
+    want, got = load_run(shipped), load_run(str(copy))
+    assert (got.step, got.actor) == (want.step, want.actor)
+    assert jax.tree.structure(got.actor_params) == jax.tree.structure(want.actor_params)
+    assert all(np.array_equal(a, b) for a, b in zip(jax.tree.leaves(got.actor_params),
+                                                     jax.tree.leaves(want.actor_params)))
 
 
 def test_shipped_reward_only_round_policy_assembles_on_the_toy(tmp_path):
