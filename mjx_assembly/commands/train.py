@@ -1,7 +1,9 @@
 """Train DMDDPG, MADDPG or DDPG on the shaft-hole assembly task.
 
-    python train.py                                   # GPU: DMDDPG, square hole, paper preset
+    python train.py                                   # GPU: DMDDPG, square hole, reward only on
+                                                      # MJX (gpu_rl, first-run budget), 4-6 min
                                                       # no GPU: the guided cpu_guided preset, 1-3 min
+    python train.py --preset paper                    # the paper's Table 3 settings
     python train.py --algo maddpg --task round --num-seeds 3 --out runs/maddpg_round
     python train.py --out runs/maddpg_round --resume  # continue a stopped run exactly
 
