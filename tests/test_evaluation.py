@@ -357,14 +357,20 @@ def test_shipped_comparison_reproduces_its_eval(name, tmp_path):
     assert {r["seed"]: (r["outcome"], r["steps"]) for r in rows} == shipped
 
 
+GPU_REWARD_ONLY = ("dmddpg_square_rl_gpu_mjx", "dmddpg_round_rl_gpu_mjx")
+"""Learnt from reward alone on MJX contact physics on one H200 (``gpu_rl``, seed 0, the hole pose
+drawn per episode; benchmarks/RESULTS.md, session 26): shipped with 256/256 of eval.py's MJX trials
+in each of experiments 1-4 there, and 32/32 in each on this CPU's toy."""
+
+
 RANDOMIZED = (("dmddpg_square_randomized_3seeds", 1), ("dmddpg_square_gpu_randomized", 0),
               ("dmddpg_round_gpu_randomized", 0), ("dmddpg_square_gpu_mjx_randomized", 0),
-              ("dmddpg_square_rl_cpu_randomized", 0))
+              ("dmddpg_square_rl_cpu_randomized", 0), *((name, 0) for name in GPU_REWARD_ONLY))
 """(folder, seed index) of the actors trained with the hole pose drawn per episode (tilt in
 [-7.5°, 47.5°], position ±0.1 m): the CPU run's seed 1 assembled 16/16 in each experiment of
 Sec 5.3 on the toy and 8/8 on MJX when shipped; the three H100 runs (two on the toy, one on MJX)
 256/256 in each on MJX; the reward-only CPU run (``cpu_rl``, no expert anywhere) 32/32 in each on
-the toy."""
+the toy; the reward-only H200 runs (GPU_REWARD_ONLY) as said there."""
 
 
 @pytest.mark.parametrize("name,seed_index,backend", _on_backends(list(RANDOMIZED), MJX_RANDOMIZED))
@@ -380,24 +386,12 @@ def test_shipped_randomized_policy_generalizes(name, seed_index, backend, tmp_pa
     assert [r["outcome"] for r in rows] == ["success"] * (4 * trials), rows
 
 
-GPU_REWARD_ONLY = ("dmddpg_square_rl_gpu_mjx", "dmddpg_round_rl_gpu_mjx")
-"""Learnt from reward alone on MJX contact physics on one H200 (``gpu_rl``, seed 0, the hole pose
-drawn per episode; benchmarks/RESULTS.md, session 26): shipped with 256/256 of eval.py's MJX trials
-in each of experiments 1-4 there, and 32/32 in each on this CPU's toy."""
-
-
 @pytest.mark.parametrize("name", GPU_REWARD_ONLY)
-def test_shipped_gpu_reward_only_policies_assemble_on_a_cpu(name, tmp_path):
-    path = os.path.join(ROOT, "checkpoints", name)
-    config = json.load(open(os.path.join(path, "config.json")))["config"]
+def test_shipped_gpu_reward_only_policies_were_trained_from_reward_alone_on_mjx(name):
+    """Their toy evaluation is test_shipped_randomized_policy_generalizes (RANDOMIZED)."""
+    config = json.load(open(os.path.join(ROOT, "checkpoints", name, "config.json")))["config"]
     assert config["expert_fraction"] == 0 and config["agent"]["bc_weight"] == 0
     assert config["env"]["backend"] == "mjx" and config["env"]["start_curriculum"]
-    out = tmp_path / "eval"
-    assert _eval_py().main(["--checkpoint", path, "--backend", "kinematic", "--trials", "16",
-                            "--experiment", "all", "--out", str(out)]) == 0
-    rows = list(csv.DictReader(open(out / "trials.csv")))
-    assert sorted({r["experiment"] for r in rows}) == ["1", "2", "3", "4"]
-    assert [r["outcome"] for r in rows] == ["success"] * 64, rows
 
 
 def test_rebuilt_actor_checkpoint_equals_the_shipped_one(tmp_path):
