@@ -18,18 +18,9 @@ import sys
 
 import numpy as np
 
+from mjx_assembly.eval.export import read_numpy_actor
 from mjx_assembly.eval.policies import load_run
 from mjx_assembly.train.checkpoint import save_actor
-
-
-def actor_params_of(npz_path: str) -> dict:
-    """The flax parameter tree of ``agents.networks.Actor`` from an export's ``actor.npz``."""
-    arrays = np.load(npz_path)
-    mlp: dict = {}
-    for key in arrays.files:
-        layer, leaf = key.split("/")
-        mlp.setdefault(layer, {})[leaf] = np.asarray(arrays[key])
-    return {"params": {"MLP_0": mlp}}
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -38,7 +29,7 @@ def main(argv: list[str] | None = None) -> int:
     args = p.parse_args(argv)
     with open(os.path.join(args.export_dir, "policy.json")) as f:
         step = int(json.load(f)["checkpoint_step"])
-    params = actor_params_of(os.path.join(args.export_dir, "actor.npz"))
+    params = read_numpy_actor(args.export_dir)
     ckpt = os.path.join(args.export_dir, "checkpoints")
     if os.path.isdir(os.path.join(ckpt, str(step))):
         sys.exit(f"{ckpt}/{step} exists already")

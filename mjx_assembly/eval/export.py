@@ -81,6 +81,17 @@ def write_numpy_actor(run: LoadedRun, out_dir: str) -> None:
     shutil.copyfile(inference.__file__, os.path.join(out_dir, "policy.py"))
 
 
+def read_numpy_actor(out_dir: str) -> dict:
+    """The actor's flax parameter tree from ``out_dir/actor.npz``: the inverse of
+    ``write_numpy_actor``, for an export whose orbax checkpoint was lost."""
+    mlp: dict = {}
+    with np.load(os.path.join(out_dir, "actor.npz")) as arrays:
+        for key in arrays.files:
+            layer, leaf = key.split("/")
+            mlp.setdefault(layer, {})[leaf] = np.asarray(arrays[key])
+    return {"params": {"MLP_0": mlp}}
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = OneLineParser(prog="python -m mjx_assembly.eval.export", label="export",
                            description=export_policy.__doc__.splitlines()[0])
