@@ -357,10 +357,15 @@ def test_shipped_comparison_reproduces_its_eval(name, tmp_path):
     assert {r["seed"]: (r["outcome"], r["steps"]) for r in rows} == shipped
 
 
-GPU_REWARD_ONLY = ("dmddpg_square_rl_gpu_mjx", "dmddpg_round_rl_gpu_mjx")
-"""Learnt from reward alone on MJX contact physics on one H200 (``gpu_rl``, seed 0, the hole pose
-drawn per episode; benchmarks/RESULTS.md, session 26): shipped with 256/256 of eval.py's MJX trials
-in each of experiments 1-4 there, and 32/32 in each on this CPU's toy."""
+GPU_REWARD_ONLY = ("dmddpg_square_rl_gpu_mjx", "dmddpg_round_rl_gpu_mjx", "dmddpg_round_rl_gpu_mjx_s1")
+"""Learnt from reward alone on MJX contact physics on one H200 (``gpu_rl``, the hole pose drawn per
+episode; benchmarks/RESULTS.md, sessions 26-27): seed 0 of each hole shipped with 256/256 of
+eval.py's MJX trials in each of experiments 1-4 there, and 32/32 in each on this CPU's toy; the
+round hole's seed 1 with 256 / 244 / 256 / 256 on MJX and 32 / 29 / 32 / 32 on the toy."""
+
+TOY_MISSES = {("dmddpg_round_rl_gpu_mjx_s1", "2"): 2}
+"""(folder, experiment): how many of the 16 toy trials that actor misses, as it did when shipped
+(round seed 1 collides at the far edge of experiment 2's positions, y = 1.3 m, on MJX too)."""
 
 
 RANDOMIZED = (("dmddpg_square_randomized_3seeds", 1), ("dmddpg_square_gpu_randomized", 0),
@@ -382,8 +387,11 @@ def test_shipped_randomized_policy_generalizes(name, seed_index, backend, tmp_pa
     assert _eval_py().main(["--checkpoint", path, "--backend", backend, "--trials", str(trials),
                             "--seed-index", str(seed_index), "--experiment", "all", "--out", str(out)]) == 0
     rows = list(csv.DictReader(open(out / "trials.csv")))
-    assert sorted({r["experiment"] for r in rows}) == ["1", "2", "3", "4"]
-    assert [r["outcome"] for r in rows] == ["success"] * (4 * trials), rows
+    successes = {e: sum(r["outcome"] == "success" for r in rows if r["experiment"] == e)
+                 for e in ("1", "2", "3", "4")}
+    assert len(rows) == 4 * trials, rows
+    assert successes == {e: trials - (TOY_MISSES.get((name, e), 0) if backend == "kinematic" else 0)
+                         for e in successes}, rows
 
 
 @pytest.mark.parametrize("name", GPU_REWARD_ONLY)
