@@ -4,6 +4,7 @@
 #   bash benchmarks/gpu_rl.sh sweep   VARIANT...   # variants of gpu_rl on the toy, side by side
 #   bash benchmarks/gpu_rl.sh learn              # train.py --preset gpu_rl, export, eval on MJX
 #   bash benchmarks/gpu_rl.sh learn_par          # the same, one train.py process per task and seed
+#   bash benchmarks/gpu_rl.sh default            # `python train.py` with no flags (issue 14 goal 8)
 #   bash benchmarks/gpu_rl.sh anywhere           # issue 18 item 7: the hole anywhere, critic layer
 #                                                # norm, actor snapshots; the step chosen on the toy's
 #                                                # eval-seed-8 poses, evaluated on MJX on seed 7's
@@ -81,7 +82,9 @@ case "$stage" in
   learn_par)
     # One train.py process per (task, seed), side by side on the one GPU: in session 14 three
     # single-seed processes each ran ~4x the chunks per second of one process of three vmapped
-    # seeds at 4,096 envs (RESULTS.md), so seeds are processes here, not a vmap axis.
+    # seeds at 4,096 envs (RESULTS.md), so seeds are processes here, not a vmap axis. That holds for
+    # the toy only: on MJX one process fills the GPU, and two side by side ran at half the rate each
+    # and compiled in 193 s against 76 s (session 27), so give BACKEND=mjx one task and seed per call.
     backend=${BACKEND:-kinematic}; task_seed_jobs "square round" 3
     job() { split_job "$1"; run=runs/rl_${task}_${backend}_s$s; }
     for j in "${jobs[@]}"; do
@@ -100,6 +103,10 @@ case "$stage" in
       export_actor "$run" "$OUT/runs/policy_${task}_s$s" > /dev/null &
     done
     wait
+    # TRIALS=0: no eval here. The exports come back and eval.py runs on MJX on a CPU instead
+    # (256 trials: 22-44 s per experiment for the square hole on the 2-core dev machine, 130-240 s
+    # for the round one; session 27), which leaves the device's time to training.
+    [ "${TRIALS:-256}" = 0 ] && { echo "learn_par: TRIALS=0, no eval"; exit 0; }
     # Each eval compiles its own MJX rollout, mostly on the host's CPUs.
     for j in "${jobs[@]}"; do
       job "$j"
@@ -112,6 +119,22 @@ case "$stage" in
       job "$j"
       echo "eval $task seed $s"; grep -v "^Failed to import" "$OUT/eval_${task}_s$s.log" | grep "succeeded\|rror"
     done
+    ;;
+  default)
+    # Issue 14 goal 8: `python train.py` with no flag but its run directory, as a new user runs it
+    # on a GPU box (the `gpu_rl` preset on MJX, a first-run budget of 250,000 episodes); then its
+    # export, evaluated on MJX on the CPU afterwards (or here with TRIALS > 0). A fresh folder: a
+    # warm machine keeps runs/ from the previous call.
+    run=runs/default_$(date +%s)
+    timeout ${LEARN_TIMEOUT:-480} python train.py --out $run --no-progress > "$OUT/default.log" 2>&1
+    echo "default rc=$?"; grep -v "^Failed to import" "$OUT/default.log" | grep "train.py: " | tail -n 6
+    mkdir -p "$OUT/runs/default"; cp $run/config.json $run/metrics.jsonl "$OUT/runs/default/"
+    export_actor $run "$OUT/runs/default_policy" > /dev/null
+    if [ "${TRIALS:-0}" != 0 ]; then
+      XLA_PYTHON_CLIENT_MEM_FRACTION=${EVAL_MEM_FRACTION:-0.25} timeout ${EVAL_SECONDS:-240} python eval.py \
+        --checkpoint "$OUT/runs/default_policy" --backend mjx --experiment all --trials $TRIALS \
+        --out "$OUT/runs/default_policy/eval_mjx" 2>&1 | grep "succeeded\|rror"
+    fi
     ;;
   anywhere)
     # The whole pose set (experiment 5), one train.py per task and seed. The checkpoint is chosen
