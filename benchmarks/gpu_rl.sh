@@ -100,6 +100,9 @@ case "$stage" in
       job "$j"
       echo "learn $task seed $s:"; grep -v "^Failed to import" "$OUT/learn_${task}_s$s.log" | tail -n 3
       mkdir -p "$OUT/runs/run_${task}_s$s"; cp "$run/config.json" "$run/metrics.jsonl" "$OUT/runs/run_${task}_s$s/"
+      # --snapshot-every N: the actor every N chunks (about 0.6 MB each), to choose from on a CPU
+      # (benchmarks/checkpoint_sweep.py RUN/snapshots --seed 8 --choose) and report on other poses.
+      [ -d "$run/snapshots" ] && cp -r "$run/snapshots" "$OUT/runs/run_${task}_s$s/"
       export_actor "$run" "$OUT/runs/policy_${task}_s$s" > /dev/null &
     done
     wait
