@@ -449,12 +449,13 @@ DEFAULT_CPU_EXPECTED = ("expected on the kinematic toy: 100% noise-free success 
 # With a GPU: reward only on MJX contact physics. 250,000 episodes is where the measured round-hole
 # run ended (271 s of training on one H200) and the square one had passed at chunk 66 (178 s), both
 # at >= 98% noise-free success; a checkpoint holds the whole learner state (1.25 GB with the 4 M
-# replay), so the run saves every 100 chunks and at its end (benchmarks/RESULTS.md, session 26).
+# replay), so the run saves every 100 chunks and at its end (benchmarks/RESULTS.md, sessions 26-27).
 DEFAULT_GPU_PRESET = "gpu_rl"
 DEFAULT_GPU_OVERRIDES: dict[str, Any] = {"total_episodes": 250_000, "checkpoint_every": 100}
-DEFAULT_GPU_EXPECTED = ("measured on one H200: >= 90% noise-free success after 81-119 s of "
-                        "training (square seeds 0-1, round seed 0), then 256/256 of eval.py's trials "
-                        "on MJX in each of experiments 1-4 (square and round seed 0)")
+DEFAULT_GPU_EXPECTED = ("measured on one H200: >= 90% noise-free success after 77-177 s of "
+                        "training (seeds 0-2, both holes); on MJX, 256 of eval.py's trials per "
+                        "experiment, >= 95% in each of experiments 1-4 for 3 of 5 seeds evaluated "
+                        "(the other two miss the untilted hole at the far edge of experiment 2)")
 
 
 def preset(name: str, **settings: Any) -> TrainConfig:
