@@ -56,6 +56,9 @@ def main() -> None:
     p.add_argument("--backend", default="kinematic", choices=("kinematic", "mjx"))
     p.add_argument("--start-noise", type=float, default=0.0)
     p.add_argument("--every", type=int, default=1, help="evaluate every N-th saved step")
+    p.add_argument("--from-step", type=int, default=0,
+                   help="skip the saved steps before this one (a failing actor's trials run to the "
+                        "time limit, so the steps before a run first succeeds cost the most)")
     p.add_argument("--window", type=int, default=1,
                    help="average the actor's weights over this many saved steps (1: each step's own)")
     p.add_argument("--seed", type=int, default=0,
@@ -66,7 +69,10 @@ def main() -> None:
                    help='end with {"chosen": STEP}, the step of most successes (the later on a tie)')
     args = p.parse_args()
 
-    steps = checkpoint_steps(f"{args.run_dir}/checkpoints")[::-1][::args.every][::-1]
+    steps = [s for s in checkpoint_steps(f"{args.run_dir}/checkpoints") if s >= args.from_step]
+    if not steps:
+        p.error(f"no saved step >= {args.from_step} in {args.run_dir}/checkpoints")
+    steps = steps[::-1][::args.every][::-1]
     runs = (load_run(args.run_dir, step) for step in steps)
     if args.window > 1:
         runs = averaged(list(runs), args.window)

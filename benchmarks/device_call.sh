@@ -5,7 +5,8 @@
 # but not its evaluation still brings back its logs, metrics and exported policies.
 #   bash benchmarks/device_call.sh learn_par      # with the stage's variables set, e.g.
 #   TASKS=square SEEDS=3 LEARN_SECONDS=70 bash benchmarks/device_call.sh learn_par
-# Carry `.whl` (and `.whl/ppo` for the ppo stage): see RESULTS.md's queue.
+# Carry `.whl` (and `.whl-ppo` for the ppo stage: apart, so that the other calls leave 1.5 MB of the
+# 64 MiB carry to the tracked tree): see RESULTS.md's queue.
 set -u
 back=${OUT:?run this on the device, where OUT is set}
 # A warm machine keeps /tmp from the previous call: start clean, or its evaluations refuse to
@@ -16,7 +17,7 @@ pack() { (cd /tmp && tar czf "$back/.all.tgz" o 2>/dev/null && mv -f "$back/.all
 packer=$!
 t0=$(date +%s)
 # No network there: --no-build-isolation, or pip tries to fetch setuptools for the editable install.
-python -m pip install -q --no-deps .whl/*.whl $(ls .whl/ppo/*.whl 2>/dev/null) &&
+python -m pip install -q --no-deps .whl/*.whl $(ls .whl-ppo/*.whl 2>/dev/null) &&
   python -m pip install -q --no-deps --no-build-isolation -e . || exit 3
 echo "device_call: installed in $(( $(date +%s) - t0 )) s"
 nvidia-smi --query-gpu=name,memory.total --format=csv,noheader

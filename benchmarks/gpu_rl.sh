@@ -125,13 +125,15 @@ case "$stage" in
     ;;
   default)
     # Issue 14 goal 8: `python train.py` with no flag but its run directory, as a new user runs it
-    # on a GPU box (the `gpu_rl` preset on MJX, a first-run budget of 250,000 episodes); then its
+    # on a GPU box (the `gpu_rl` preset on MJX, a first-run budget of 300,000 episodes); then its
     # export, evaluated on MJX on the CPU afterwards (or here with TRIALS > 0). A fresh folder: a
-    # warm machine keeps runs/ from the previous call.
+    # warm machine keeps runs/ from the previous call. EXTRA="--task round --seed 1" gives the other
+    # holes and seeds of that default for goal 2 (one budget for every seed).
     run=runs/default_$(date +%s)
-    timeout ${LEARN_TIMEOUT:-480} python train.py --out $run --no-progress > "$OUT/default.log" 2>&1
+    timeout ${LEARN_TIMEOUT:-540} python train.py --out $run --no-progress ${EXTRA:-} > "$OUT/default.log" 2>&1
     echo "default rc=$?"; grep -v "^Failed to import" "$OUT/default.log" | grep "train.py: " | tail -n 6
     mkdir -p "$OUT/runs/default"; cp $run/config.json $run/metrics.jsonl "$OUT/runs/default/"
+    [ -d $run/snapshots ] && cp -r $run/snapshots "$OUT/runs/default/"  # EXTRA="--snapshot-every N"
     export_actor $run "$OUT/runs/default_policy" > /dev/null
     if [ "${TRIALS:-0}" != 0 ]; then
       XLA_PYTHON_CLIENT_MEM_FRACTION=${EVAL_MEM_FRACTION:-0.25} timeout ${EVAL_SECONDS:-240} python eval.py \

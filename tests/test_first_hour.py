@@ -177,7 +177,7 @@ def test_default_gpu_run_is_the_reward_only_preset_on_mjx(capsys, monkeypatch):
     assert config.greedy_fraction > 0 and config.env.start_curriculum
     out = capsys.readouterr().out
     assert "GPU found: running the reward-only 'gpu_rl' preset" in out
-    assert ("--preset gpu_rl --total-episodes=250000 --checkpoint-every=100 --out /tmp/unused "
+    assert ("--preset gpu_rl --total-episodes=300000 --checkpoint-every=100 --out /tmp/unused "
             "--task round") in out
     assert "python train.py --preset paper --out /tmp/unused --task round" in out
     _, config, name, _ = train.resolve(["--out", "/tmp/unused", "--preset", "paper"])

@@ -446,16 +446,22 @@ DEFAULT_CPU_OVERRIDES: dict[str, Any] = {"total_episodes": 400, "greedy_fraction
 # Measured (benchmarks/LEVERS_CPU.md, "The default CPU run"): seeds 0, 1, 2.
 DEFAULT_CPU_EXPECTED = ("expected on the kinematic toy: 100% noise-free success from chunk 5-12 on, "
                         "and 32/32 of eval.py's deterministic trials (seeds 0-2 measured)")
-# With a GPU: reward only on MJX contact physics. 250,000 episodes is where the measured round-hole
-# run ended (271 s of training on one H200) and the square one had passed at chunk 66 (178 s), both
-# at >= 98% noise-free success; a checkpoint holds the whole learner state (1.25 GB with the 4 M
-# replay), so the run saves every 100 chunks and at its end (benchmarks/RESULTS.md, sessions 26-27).
+# With a GPU: reward only on MJX contact physics. Experiment 2's far corner (the untilted hole at
+# y = 1.3 m) is not learnt once and kept: square seed 2's evaluated actor passed it at chunk 30,
+# missed it at chunks 40 and 50 (20 and 238 of 256 MJX trials) and held it at 60, 70, 80 and 88;
+# round seed 2's at 40, 45, 65 and 74; seed-2 runs stopped at 38-44 chunks failed it. 300,000
+# episodes ends those two runs at chunks 66 and 74, inside what held; 250,000 (the budget of the
+# no-flag run of session 28, square seed 0, 256/256 in each experiment) would end square seed 2 at
+# chunk 56. A checkpoint holds the whole learner state (1.25 GB with the 4 M replay), so the run
+# saves every 100 chunks and at its end (benchmarks/RESULTS.md, sessions 26-28).
 DEFAULT_GPU_PRESET = "gpu_rl"
-DEFAULT_GPU_OVERRIDES: dict[str, Any] = {"total_episodes": 250_000, "checkpoint_every": 100}
-DEFAULT_GPU_EXPECTED = ("measured on one H200: >= 90% noise-free success after 77-177 s of "
+DEFAULT_GPU_OVERRIDES: dict[str, Any] = {"total_episodes": 300_000, "checkpoint_every": 100}
+DEFAULT_GPU_EXPECTED = ("measured on one H200: >= 90% noise-free success after 67-185 s of "
                         "training (seeds 0-2, both holes); on MJX, 256 of eval.py's trials per "
-                        "experiment, >= 95% in each of experiments 1-4 for 3 of 5 seeds evaluated "
-                        "(the other two miss the untilted hole at the far edge of experiment 2)")
+                        "experiment, >= 95% in each of experiments 1-4 for every run evaluated "
+                        "that trained 52 chunks or more (5 runs, seeds 0 and 2 of both holes) and "
+                        "for round seed 1 at 42; seed-2 runs stopped at 38-44 chunks missed the "
+                        "untilted hole at the far edge of experiment 2")
 
 
 def preset(name: str, **settings: Any) -> TrainConfig:
