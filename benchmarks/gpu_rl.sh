@@ -33,6 +33,12 @@ split_job() { task=${1%%:*}; s=${1##*:}; }  # "TASK:SEED" -> task, s
 # An export compiles a little on the GPU; without a memory fraction each of the parallel ones
 # claims 75% of it and all but the first die of CUDA_ERROR_OUT_OF_MEMORY (session 26, learn_par).
 export_actor() { XLA_PYTHON_CLIENT_MEM_FRACTION=${EXPORT_MEM_FRACTION:-0.05} python -m mjx_assembly.eval.export "$@"; }
+# RUN DEST [snapshots]: what comes back of a run directory: its config and metrics, and with
+# "snapshots" the actors train.py --snapshot-every kept (about 0.6 MB each), to choose one on a CPU.
+return_run() {
+  mkdir -p "$2"; cp "$1/config.json" "$1/metrics.jsonl" "$2/"
+  if [ "${3:-}" = snapshots ] && [ -d "$1/snapshots" ]; then cp -r "$1/snapshots" "$2/"; fi
+}
 case "$stage" in
   sweep)
     # One process per variant on the one GPU: the toy's small kernels leave it mostly idle, so
@@ -66,7 +72,7 @@ case "$stage" in
       ${EXTRA:-} > "$OUT/learn_$task.log" 2>&1
     echo "learn rc=$?"; grep -v "^Failed to import" "$OUT/learn_$task.log" | tail -n 4
     export_actor "$run" "$OUT/rl_${task}_policy"
-    mkdir -p "$OUT/learn_run"; cp "$run/config.json" "$run/metrics.jsonl" "$OUT/learn_run/"
+    return_run "$run" "$OUT/learn_run"
     # The seeds' evals side by side: each compiles its own MJX rollout, mostly on the host's CPUs.
     for s in $(seq 0 $(( ${SEEDS:-3} - 1 ))); do
       XLA_PYTHON_CLIENT_MEM_FRACTION=${EVAL_MEM_FRACTION:-0.25} timeout 300 python eval.py \
@@ -99,10 +105,8 @@ case "$stage" in
     for j in "${jobs[@]}"; do
       job "$j"
       echo "learn $task seed $s:"; grep -v "^Failed to import" "$OUT/learn_${task}_s$s.log" | tail -n 3
-      mkdir -p "$OUT/runs/run_${task}_s$s"; cp "$run/config.json" "$run/metrics.jsonl" "$OUT/runs/run_${task}_s$s/"
-      # --snapshot-every N: the actor every N chunks (about 0.6 MB each), to choose from on a CPU
-      # (benchmarks/checkpoint_sweep.py RUN/snapshots --seed 8 --choose) and report on other poses.
-      [ -d "$run/snapshots" ] && cp -r "$run/snapshots" "$OUT/runs/run_${task}_s$s/"
+      # With --snapshot-every N: benchmarks/checkpoint_sweep.py RUN/snapshots --seed 8 --choose.
+      return_run "$run" "$OUT/runs/run_${task}_s$s" snapshots
       export_actor "$run" "$OUT/runs/policy_${task}_s$s" > /dev/null &
     done
     wait
@@ -132,8 +136,7 @@ case "$stage" in
     run=runs/default_$(date +%s)
     timeout ${LEARN_TIMEOUT:-540} python train.py --out $run --no-progress ${EXTRA:-} > "$OUT/default.log" 2>&1
     echo "default rc=$?"; grep -v "^Failed to import" "$OUT/default.log" | grep "train.py: " | tail -n 6
-    mkdir -p "$OUT/runs/default"; cp $run/config.json $run/metrics.jsonl "$OUT/runs/default/"
-    [ -d $run/snapshots ] && cp -r $run/snapshots "$OUT/runs/default/"  # EXTRA="--snapshot-every N"
+    return_run $run "$OUT/runs/default" snapshots  # EXTRA="--snapshot-every N"
     export_actor $run "$OUT/runs/default_policy" > /dev/null
     if [ "${TRIALS:-0}" != 0 ]; then
       XLA_PYTHON_CLIENT_MEM_FRACTION=${EVAL_MEM_FRACTION:-0.25} timeout ${EVAL_SECONDS:-240} python eval.py \
@@ -164,7 +167,7 @@ case "$stage" in
     for j in "${jobs[@]}"; do
       split_job "$j"; run=runs/any_${task}_s$s
       echo "anywhere $task seed $s:"; grep -v "^Failed to import" "$OUT/any_${task}_s$s.log" | tail -n 3
-      mkdir -p "$OUT/runs/any_${task}_s$s"; cp "$run/config.json" "$run/metrics.jsonl" "$OUT/runs/any_${task}_s$s/"
+      return_run "$run" "$OUT/runs/any_${task}_s$s"
       XLA_PYTHON_CLIENT_MEM_FRACTION=${EVAL_MEM_FRACTION:-0.1} python benchmarks/checkpoint_sweep.py \
         $run/snapshots --trials ${TRIALS:-256} --seed 8 --choose --experiment 5 \
         > "$OUT/runs/any_${task}_s$s/sweep_seed8.jsonl" 2> "$OUT/sweep_${task}_s$s.err" &
@@ -213,7 +216,7 @@ case "$stage" in
     for j in "${jobs[@]}"; do
       split_job "$j"; run=runs/unc_${task}_s$s; d=$OUT/runs/unc_${task}_s$s
       echo "uncertain $task seed $s:"; grep -v "^Failed to import" "$OUT/unc_${task}_s$s.log" | tail -n 3
-      mkdir -p $d; cp $run/config.json $run/metrics.jsonl $d/
+      return_run $run $d
       export_actor $run $d/policy > /dev/null &&
         XLA_PYTHON_CLIENT_MEM_FRACTION=${EVAL_MEM_FRACTION:-0.1} timeout ${EVAL_SECONDS:-240} python eval.py \
         --checkpoint $d/policy --policy checkpoint expert search --backend mjx \
