@@ -5,8 +5,9 @@
 # but not its evaluation still brings back its logs, metrics and exported policies.
 #   bash benchmarks/device_call.sh learn_par      # with the stage's variables set, e.g.
 #   TASKS=square SEEDS=3 LEARN_SECONDS=70 bash benchmarks/device_call.sh learn_par
-# Carry `.whl` (and `.whl-ppo` for the ppo stage: apart, so that the other calls leave 1.5 MB of the
-# 64 MiB carry to the tracked tree): see RESULTS.md's queue.
+# Carry `.whl` without the mujoco-studio wheel (nothing here imports mujoco.studio or its renderer,
+# and with its 8.7 MB the tracked tree and the wheels pass the 64 MiB carry: refused in session 29),
+# and `.whl-ppo` beside it for the ppo stage only: see RESULTS.md's queue.
 set -u
 back=${OUT:?run this on the device, where OUT is set}
 # A warm machine keeps /tmp from the previous call: start clean, or its evaluations refuse to
