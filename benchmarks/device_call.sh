@@ -6,7 +6,8 @@
 #   bash benchmarks/device_call.sh learn_par      # with the stage's variables set, e.g.
 #   TASKS=square SEEDS=3 LEARN_SECONDS=70 bash benchmarks/device_call.sh learn_par
 # Carry `.whl` without the mujoco-studio wheel (nothing here imports mujoco.studio or its renderer,
-# and with its 8.7 MB the tracked tree and the wheels pass the 64 MiB carry: refused in session 29),
+# and with its 8.7 MB the tracked tree and the wheels were refused as over the 64 MiB carry in
+# session 29),
 # and `.whl-ppo` beside it for the ppo stage only: see RESULTS.md's queue.
 set -u
 back=${OUT:?run this on the device, where OUT is set}
