@@ -6,7 +6,8 @@ Reads each run's metrics.jsonl (a train.py run directory or an export). "Noise-f
 ``greedy_success_rate``: the envs that act with the online actor without exploration noise and
 always start at the paper's start pose. Per run and seed it prints the chunks, the first chunk at
 >= 90% with its training seconds (after compilation, as train.py logs them), episodes and env steps
-so far, the chunk whose curriculum difficulty first reached 1 (the paper's start), how many chunks
+so far, the chunk whose curriculum difficulty first reached 1 (the paper's start; for a run never at
+90%, the highest difficulty and its chunk), how many chunks
 after the first 90% fell below it and the lowest of them, the last three chunks and the mean over
 the last quarter.
 """
@@ -32,7 +33,12 @@ def summary(path: str) -> list[str]:
         head = (f"{label}: {len(g)} chunks, {m['wall_time'][s, -1]:.0f} s, "
                 f"{m['episodes'][s, -1]:.0f} episodes")
         if hit is None:
-            lines.append(f"{head} | never >= 90% (best {np.nanmax(g):.2f})")
+            reach = ""
+            if "curriculum_difficulty" in m:  # how far a run that never solves got towards the paper's start
+                d = m["curriculum_difficulty"][s]
+                k = int(np.nanargmax(d))
+                reach = f" | difficulty: max {d[k]:.3f} (chunk {int(chunks[k])}), last {d[-1]:.3f}"
+            lines.append(f"{head} | never >= 90% (best {np.nanmax(g):.2f}){reach}")
             continue
         j = int(np.flatnonzero(chunks == hit["chunk"])[0])
         after = g[j + 1:][np.isfinite(g[j + 1:])]
