@@ -22,9 +22,8 @@ import os
 
 import numpy as np
 
+from learn_summary import KEY, last_quarter, paper_start_chunk
 from mjx_assembly.viz.plots import load_run, solved_at
-
-KEY = "greedy_success_rate"
 
 
 def eval_counts(prefix: str, seed: int) -> list[tuple[int, int]] | None:
@@ -40,16 +39,15 @@ def eval_counts(prefix: str, seed: int) -> list[tuple[int, int]] | None:
 
 def seed_row(run, s: int, hit: dict | None) -> list[str]:
     m = run.metrics
-    chunks, g = m["chunk"][s], m[KEY][s]
-    if "curriculum_difficulty" in m:
-        d = m["curriculum_difficulty"][s]
-        top = np.flatnonzero(d >= 1.0)
-        reach = f"{int(chunks[top[0]])}" if top.size else f"never (max {np.nanmax(d):.3f})"
+    top = paper_start_chunk(m, s)
+    if top is not None:
+        reach = str(top)
+    elif "curriculum_difficulty" in m:
+        reach = f"never (max {np.nanmax(m['curriculum_difficulty'][s]):.3f})"
     else:  # no curriculum: every episode starts at the paper's pose
         reach = "no curriculum"
     first = f"{hit['chunk']:.0f} / {hit['episodes']:,.0f}" if hit else "never"
-    last = np.nanmean(g[-max(1, len(g) // 4):]) if np.isfinite(g).any() else float("nan")
-    return [reach, first, f"{last:.3f}"]
+    return [reach, first, f"{last_quarter(m[KEY][s]):.3f}"]
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -68,24 +66,23 @@ def main(argv: list[str] | None = None) -> None:
         prefix = prefix[0] if prefix else os.path.join(args.evals or ".", name)
         run = load_run(run_dir)
         hits = solved_at(run, KEY, 0.9)
-        passing, total, trials, missing = 0, 0, 0, 0
-        seeds = [s for s in args.seeds if s < run.num_seeds]
-        for s in seeds:
+        passing, evaluated, total, trials = 0, 0, 0, 0
+        for s in (s for s in args.seeds if s < run.num_seeds):
             counts = eval_counts(prefix, s)
             cells = " / ".join(str(k) for k, _ in counts) if counts else "-"
             print(f"| {name} | {s} | " + " | ".join(seed_row(run, s, hits[s])) + f" | {cells} |")
             if counts is None:
-                missing += 1
                 continue
+            evaluated += 1
             passing += all(k >= args.min_rate * n for k, n in counts)
             total += sum(k for k, _ in counts)
             trials += sum(n for _, n in counts)
-        pooled.append((name, passing, len(seeds) - missing, total, trials))
+        pooled.append((name, passing, evaluated, total, trials))
     print()
     print(f"| variant | seeds at >= {args.min_rate:.0%} in every experiment | successes pooled |")
     print("|---|---|---|")
-    for name, passing, seeds, total, trials in pooled:
-        print(f"| {name} | {passing} of {seeds} | {total:,} of {trials:,} |")
+    for name, passing, evaluated, total, trials in pooled:
+        print(f"| {name} | {passing} of {evaluated} | {total:,} of {trials:,} |")
 
 
 if __name__ == "__main__":

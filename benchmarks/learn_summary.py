@@ -23,6 +23,20 @@ from mjx_assembly.viz.plots import load_run, solved_at
 KEY = "greedy_success_rate"
 
 
+def paper_start_chunk(metrics: dict, seed: int) -> int | None:
+    """The chunk whose curriculum difficulty first reached 1 (the paper's start), else None."""
+    if "curriculum_difficulty" not in metrics:
+        return None
+    top = np.flatnonzero(metrics["curriculum_difficulty"][seed] >= 1.0)
+    return int(metrics["chunk"][seed][top[0]]) if top.size else None
+
+
+def last_quarter(values: np.ndarray) -> float:
+    """Mean over the last quarter of the chunks (NaN, the chunks without an episode, left out)."""
+    tail = values[-max(1, len(values) // 4):]
+    return float(np.nanmean(tail)) if np.isfinite(tail).any() else float("nan")
+
+
 def summary(path: str) -> list[str]:
     run = load_run(path)
     m = run.metrics
@@ -42,15 +56,15 @@ def summary(path: str) -> list[str]:
             continue
         j = int(np.flatnonzero(chunks == hit["chunk"])[0])
         after = g[j + 1:][np.isfinite(g[j + 1:])]
-        top = np.flatnonzero(m["curriculum_difficulty"][s] >= 1.0) if "curriculum_difficulty" in m else []
+        top = paper_start_chunk(m, s)
         lines.append(
             f"{head} | >= 90% first at chunk {hit['chunk']:.0f}, {hit['wall_time']:.1f} s, "
             f"{hit['episodes']:.0f} episodes, {hit['env_steps']:.0f} env steps"
-            f" | difficulty 1 at chunk {int(chunks[top[0]]) if len(top) else '-'}"
+            f" | difficulty 1 at chunk {top if top is not None else '-'}"
             f" | below 90% after: {int(np.sum(after < 0.9))} of {after.size}"
             f", lowest {after.min() if after.size else float('nan'):.2f}"
             f" | last 3: {', '.join(f'{x:.2f}' for x in g[-3:])}"
-            f" | last quarter: {np.nanmean(g[-max(1, len(g) // 4):]):.3f}")
+            f" | last quarter: {last_quarter(g):.3f}")
     return lines
 
 
