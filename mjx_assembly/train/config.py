@@ -452,16 +452,19 @@ DEFAULT_CPU_EXPECTED = ("expected on the kinematic toy: 100% noise-free success 
 # round seed 2's at 40, 45, 65 and 74; seed-2 runs stopped at 38-44 chunks failed it. 300,000
 # episodes ends those two runs at chunks 66 and 74, inside what held; 250,000 (the budget of the
 # no-flag run of session 28, square seed 0, 256/256 in each experiment) would end square seed 2 at
-# chunk 56. A checkpoint holds the whole learner state (1.25 GB with the 4 M replay), so the run
-# saves every 100 chunks and at its end (benchmarks/RESULTS.md, sessions 26-28).
+# chunk 56. At 300,000 itself (session 31, the no-flag run with --task square --seed 1, 75 chunks)
+# the same corner was missed at chunk 40 (17 of 256 toy trials) and held from 50 to the end, and
+# the export assembled 256/256 on MJX in each experiment. A checkpoint holds the whole learner state
+# (1.25 GB with the 4 M replay), so the run saves every 100 chunks and at its end
+# (benchmarks/RESULTS.md, sessions 26-28 and 31).
 DEFAULT_GPU_PRESET = "gpu_rl"
 DEFAULT_GPU_OVERRIDES: dict[str, Any] = {"total_episodes": 300_000, "checkpoint_every": 100}
 DEFAULT_GPU_EXPECTED = ("measured on one H200: >= 90% noise-free success after 67-185 s of "
                         "training (seeds 0-2, both holes); on MJX, 256 of eval.py's trials per "
                         "experiment, >= 95% in each of experiments 1-4 for every run evaluated "
-                        "that trained 52 chunks or more (5 runs, seeds 0 and 2 of both holes) and "
-                        "for round seed 1 at 42; seed-2 runs stopped at 38-44 chunks missed the "
-                        "untilted hole at the far edge of experiment 2")
+                        "that trained 52 chunks or more (6 runs: seeds 0-2 of the square hole, 0 "
+                        "and 2 of the round one) and for round seed 1 at 42; seed-2 runs stopped "
+                        "at 38-44 chunks missed the untilted hole at the far edge of experiment 2")
 
 
 def preset(name: str, **settings: Any) -> TrainConfig:
