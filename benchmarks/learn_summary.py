@@ -2,7 +2,8 @@
 
     python benchmarks/learn_summary.py RUN_DIR [RUN_DIR ...]
 
-Reads each run's metrics.jsonl (a train.py run directory or an export). "Noise-free success" is
+Reads each run's metrics.jsonl (a train.py run directory or an export; the gzipped copy in the run
+folders kept under benchmarks/ too). "Noise-free success" is
 ``greedy_success_rate``: the envs that act with the online actor without exploration noise and
 always start at the paper's start pose. Per run and seed it prints the chunks, the first chunk at
 >= 90% with its training seconds (after compilation, as train.py logs them), episodes and env steps

@@ -1,6 +1,9 @@
 """Reward-curve plots on synthetic metrics.jsonl files (train.py's keys, one and several seeds)."""
 
+import gzip
 import os
+import shutil
+import sys
 
 import numpy as np
 import pytest
@@ -100,6 +103,41 @@ def test_cli_bad_dir_is_one_line_exit_2(tmp_path, capsys):
     assert e.value.code == 2
     err = capsys.readouterr().err.strip()
     assert err.startswith("plots: error:") and "\n" not in err
+
+
+def test_gzipped_metrics_load_as_the_plain_file(tmp_path):
+    """The run folders kept under benchmarks/ hold metrics.jsonl.gz; they load as the original."""
+    path = synthetic_run(str(tmp_path / "plain"), num_seeds=2, chunks=5)
+    packed = tmp_path / "packed"
+    packed.mkdir()
+    with open(os.path.join(path, "metrics.jsonl"), "rb") as f, \
+            gzip.open(packed / "metrics.jsonl.gz", "wb") as g:
+        g.write(f.read())
+    shutil.copy(os.path.join(path, "config.json"), packed / "config.json")
+    want, got = plots.load_run(path), plots.load_run(str(packed))
+    assert (got.label, got.task) == (want.label, want.task)
+    assert want.metrics.keys() == got.metrics.keys()
+    for key in want.metrics:
+        np.testing.assert_array_equal(got.metrics[key], want.metrics[key])
+
+
+def test_learn_summary_of_a_kept_run_matches_its_committed_summary():
+    """benchmarks/learn_summary.py on a gzipped run folder gives the lines it gave on the live run
+    (session 31, key set 2 of the cpu_rl preset)."""
+    bench = os.path.join(ROOT, "benchmarks")
+    sys.path.insert(0, bench)
+    try:
+        import learn_summary
+    finally:
+        sys.path.remove(bench)
+    folder = os.path.join(bench, "cpu_2026-12-23_s31")
+    lines = learn_summary.summary(os.path.join(folder, "runs", "preset_b2"))
+    kept = [line for line in open(os.path.join(folder, "learn_summary.txt")).read().splitlines()
+            if line.startswith("runs/s31/preset_b2 ")]
+    assert len(lines) == len(kept) == 3
+    def tail(line):
+        return line[line.index(" (seed index"):]
+    assert [tail(line) for line in lines] == [tail(line) for line in kept]
 
 
 def test_bad_json_line(tmp_path):

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import gzip
 import json
 import math
 import os
@@ -66,12 +67,18 @@ class Run:
 
 
 def load_run(path: str, label: str | None = None) -> Run:
-    """Read ``path/metrics.jsonl`` (and ``config.json`` if present) into a :class:`Run`."""
+    """Read ``path/metrics.jsonl`` (and ``config.json`` if present) into a :class:`Run`.
+
+    ``metrics.jsonl.gz`` stands in for a missing ``metrics.jsonl``: the run folders kept under
+    ``benchmarks/`` are stored gzipped, and the summaries there read them as they are."""
     metrics_path = os.path.join(path, "metrics.jsonl")
+    opener = open
+    if not os.path.exists(metrics_path) and os.path.exists(metrics_path + ".gz"):
+        metrics_path, opener = metrics_path + ".gz", gzip.open
     if not os.path.exists(metrics_path):
         raise PlotError(f"{path!r}: no metrics.jsonl (not a train.py run directory)")
     rows = []
-    with open(metrics_path) as f:
+    with opener(metrics_path, "rt") as f:
         for n, line in enumerate(f, 1):
             if line.strip():
                 try:
