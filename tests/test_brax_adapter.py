@@ -4,7 +4,6 @@ without the ``ppo`` extra."""
 
 from __future__ import annotations
 
-import importlib.util
 import json
 import os
 
@@ -16,16 +15,13 @@ import pytest
 from mjx_assembly.env.assembly import make_env
 from mjx_assembly.train.config import preset
 from mjx_assembly.train.trainer import next_difficulty
+from repo_scripts import load_script
 
-ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 NUM_ENVS, STEPS = 8, 7
 
 
 def _load_script():
-    spec = importlib.util.spec_from_file_location("brax_ppo", os.path.join(ROOT, "benchmarks", "brax_ppo.py"))
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+    return load_script("benchmarks/brax_ppo.py")
 
 
 @pytest.fixture(scope="module")

@@ -2,7 +2,6 @@
 the Table 4 / Table 6 layouts match the paper, checkpoints load (and bad ones fail in one line)."""
 
 import csv
-import importlib.util
 import json
 import math
 import os
@@ -26,15 +25,13 @@ from mjx_assembly.names import OUTCOMES
 from mjx_assembly.train.checkpoint import Checkpointer
 from mjx_assembly.train.config import preset
 from mjx_assembly.train.trainer import make_train, seed_key
+from repo_scripts import load_script
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
 
 def _eval_py():
-    spec = importlib.util.spec_from_file_location("eval_cli", os.path.join(ROOT, "eval.py"))
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+    return load_script("eval.py", "eval_cli")
 
 
 def _expert_eval(experiment, task="square", backend="kinematic", trials=3, **kw):
@@ -409,10 +406,7 @@ def test_shipped_gpu_reward_only_policies_were_trained_from_reward_alone_on_mjx(
 def test_rebuilt_actor_checkpoint_equals_the_shipped_one(tmp_path):
     """benchmarks/rebuild_actor_checkpoint.py, which made the orbax folders of the GPU_REWARD_ONLY
     exports from their actor.npz, gives back the parameters a full export holds, leaf for leaf."""
-    spec = importlib.util.spec_from_file_location(
-        "rebuild_actor_checkpoint", os.path.join(ROOT, "benchmarks", "rebuild_actor_checkpoint.py"))
-    rebuild = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(rebuild)
+    rebuild = load_script("benchmarks/rebuild_actor_checkpoint.py")
     shipped = os.path.join(ROOT, "checkpoints", "dmddpg_square_rl_cpu_anywhere")
     copy = tmp_path / "export"
     shutil.copytree(shipped, copy, ignore=shutil.ignore_patterns("checkpoints", "eval*"))

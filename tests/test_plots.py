@@ -3,12 +3,12 @@
 import gzip
 import os
 import shutil
-import sys
 
 import numpy as np
 import pytest
 
 from mjx_assembly.viz import plots
+from repo_scripts import load_script
 from synthetic_runs import synthetic_run
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
@@ -124,13 +124,8 @@ def test_gzipped_metrics_load_as_the_plain_file(tmp_path):
 def test_learn_summary_of_a_kept_run_matches_its_committed_summary():
     """benchmarks/learn_summary.py on a gzipped run folder gives the lines it gave on the live run
     (session 31, key set 2 of the cpu_rl preset)."""
-    bench = os.path.join(ROOT, "benchmarks")
-    sys.path.insert(0, bench)
-    try:
-        import learn_summary
-    finally:
-        sys.path.remove(bench)
-    folder = os.path.join(bench, "cpu_2026-12-23_s31")
+    learn_summary = load_script("benchmarks/learn_summary.py")
+    folder = os.path.join(ROOT, "benchmarks", "cpu_2026-12-23_s31")
     lines = learn_summary.summary(os.path.join(folder, "runs", "preset_b2"))
     kept = [line for line in open(os.path.join(folder, "learn_summary.txt")).read().splitlines()
             if line.startswith("runs/s31/preset_b2 ")]
