@@ -200,7 +200,7 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     p.add_argument("--value-layers", default="256,256,256,256")
     p.add_argument("--eval-backend", default="mjx", choices=("kinematic", "mjx"))
     p.add_argument("--experiments", default="1,2,3,4")
-    p.add_argument("--trials", type=int, default=256)
+    p.add_argument("--trials", type=int, default=256, help="per experiment; 0 skips the evaluation")
     p.add_argument("--eval-seed", type=int, default=0)
     p.add_argument("--eval-env", action="append", default=[], metavar="FIELD=JSON",
                    help="an EnvConfig field on top of each experiment's test conditions, as eval.py's --env")
@@ -256,7 +256,9 @@ def main(argv: list[str] | None = None) -> int:
         print(f"brax_ppo: {steps:>12,} env steps {wall:7.1f} s  noise-free success {success:.3f}  "
               f"training episodes: success {episodes.get('episode/success', float('nan')):.3f}, "
               f"difficulty {episodes.get('episode/difficulty', float('nan')):.3f}", flush=True)
-        if wall >= args.seconds:
+        # The evaluation before the first update has no policy to keep: stopping there would leave
+        # nothing to save or evaluate, so a budget shorter than the compile still trains one epoch.
+        if wall >= args.seconds and latest:
             raise _Stop
 
     def keep_params(steps: int, make_policy, params) -> None:
@@ -296,9 +298,11 @@ def main(argv: list[str] | None = None) -> int:
     train_s = time.time() - t_start
 
     policy = deterministic_policy(latest["make_policy"], latest["params"])
-    eval_config = EvalConfig(trials=args.trials, seed=args.eval_seed)
     evals, rollout_env, compiled = {}, None, None
-    for e in (int(x) for x in args.experiments.split(",")):
+    # --trials 0 skips the evaluation: a run for brax's training rate alone.
+    experiments = [int(x) for x in args.experiments.split(",")] if args.trials > 0 else []
+    eval_config = EvalConfig(trials=args.trials, seed=args.eval_seed) if experiments else None
+    for e in experiments:
         cfg = eval_env_config(env_config.replace(backend=args.eval_backend), e).replace(
             **args.eval_env_settings)
         hole_env = make_env(cfg)

@@ -24,6 +24,7 @@ import jax.numpy as jnp
 
 from mjx_assembly import make_env  # imports mujoco.mjx without its Warp notices (mjx_assembly._quiet)
 from mjx_assembly.env.assembly import full_float32
+from mjx_assembly.train.config import PRESETS, preset
 from mujoco import mjx
 
 
@@ -41,8 +42,11 @@ def _time(fn, *args, repeats: int):
     return compile_s, statistics.median(times)
 
 
-def bench(task: str, num_envs: int, steps: int, repeats: int) -> dict:
-    env = make_env(task=task)
+def bench(task: str, num_envs: int, steps: int, repeats: int, preset_name: str | None = None,
+          env_only: bool = False) -> dict:
+    # A train.py preset's env is what a trainer steps (its episode length, curriculum, observation);
+    # without one, the default EnvConfig.
+    env = make_env(preset(preset_name, task=task).env) if preset_name else make_env(task=task)
     substeps = env.config.substeps
     keys = jax.random.split(jax.random.PRNGKey(0), num_envs)
     state = jax.jit(jax.vmap(env.reset), compiler_options=env.compiler_options)(keys)
@@ -80,19 +84,22 @@ def bench(task: str, num_envs: int, steps: int, repeats: int) -> dict:
         return data
 
     env_compile, env_time = _time(env_loop, state, jax.random.PRNGKey(1), repeats=repeats)
+    env_sps = num_envs * steps / env_time
+    row = {"task": task, "preset": preset_name, "num_envs": num_envs, "substeps": substeps,
+           "env_steps_per_s": env_sps, "env_physics_steps_per_s": env_sps * substeps,
+           "env_compile_s": env_compile}
+    if env_only:
+        return row
     raw_compile, raw_time = _time(raw_loop, state.data, repeats=repeats)
     moving_compile, moving_time = _time(raw_moving_loop, state.data, state.info["target"],
                                         jax.random.PRNGKey(1), repeats=repeats)
-    env_sps = num_envs * steps / env_time
     raw_sps = num_envs * steps / raw_time
     moving_sps = num_envs * steps / moving_time
     return {
-        "task": task, "num_envs": num_envs, "substeps": substeps,
-        "env_steps_per_s": env_sps, "env_physics_steps_per_s": env_sps * substeps,
-        "raw_env_steps_per_s": raw_sps, "raw_physics_steps_per_s": raw_sps * substeps,
+        **row, "raw_env_steps_per_s": raw_sps, "raw_physics_steps_per_s": raw_sps * substeps,
         "raw_moving_physics_steps_per_s": moving_sps * substeps,
         "env_overhead_pct": 100.0 * (env_time / moving_time - 1.0),
-        "env_compile_s": env_compile, "raw_compile_s": raw_compile, "raw_moving_compile_s": moving_compile,
+        "raw_compile_s": raw_compile, "raw_moving_compile_s": moving_compile,
     }
 
 
@@ -102,19 +109,27 @@ def main() -> None:
     parser.add_argument("--task", nargs="+", default=["square"], choices=["square", "round"])
     parser.add_argument("--steps", type=int, default=20, help="env steps per timed call")
     parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--preset", default=None, choices=sorted(PRESETS),
+                        help="time the env this train.py preset builds (default: EnvConfig's defaults)")
+    parser.add_argument("--env-only", action="store_true",
+                        help="time the env alone, without the two raw mjx.step baselines")
     parser.add_argument("--json", default=None, help="write the rows here as JSON")
     args = parser.parse_args()
     print(f"device: {jax.devices()[0].device_kind}  jax {jax.__version__}")
     rows = []
     for task in args.task:
         for n in args.envs:
-            row = bench(task, n, args.steps, args.repeats)
+            row = bench(task, n, args.steps, args.repeats, args.preset, args.env_only)
             rows.append(row)
             print(json.dumps(row), flush=True)
     print("\n| task | envs | env steps/s | physics steps/s (env) | raw mjx, moving | raw mjx, still | "
           "env overhead vs moving | compile env / moving / still (s) |")
     print("|---|---|---|---|---|---|---|---|")
     for r in rows:
+        if args.env_only:
+            print(f"| {r['task']} | {r['num_envs']} | {r['env_steps_per_s']:,.0f} | "
+                  f"{r['env_physics_steps_per_s']:,.0f} | - | - | - | {r['env_compile_s']:.1f} / - / - |")
+            continue
         print(f"| {r['task']} | {r['num_envs']} | {r['env_steps_per_s']:,.0f} | {r['env_physics_steps_per_s']:,.0f} | "
               f"{r['raw_moving_physics_steps_per_s']:,.0f} | {r['raw_physics_steps_per_s']:,.0f} | "
               f"{r['env_overhead_pct']:+.1f}% | {r['env_compile_s']:.1f} / {r['raw_moving_compile_s']:.1f} / "

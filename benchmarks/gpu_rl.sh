@@ -14,6 +14,9 @@
 #   bash benchmarks/gpu_rl.sh ppo                # brax's PPO on the gpu_rl env (benchmarks/brax_ppo.py),
 #                                                # one process per task and seed; needs the ppo extra
 #                                                # (wheels: brax, jaxopt, ml_collections, pyyaml)
+#   bash benchmarks/gpu_rl.sh ppo_rate           # issue 14 goal 7's rates: one PPO training epoch on
+#                                                # MJX (brax's training/sps) beside the env alone,
+#                                                # at each of ENVS (default "4096 16384"), one at a time
 # SECONDS_EACH, CHUNKS, BACKEND, TASK, TASKS, SEEDS, SEED_LIST, LEARN_SECONDS, TRIALS, EXTRA, VARIANT come from the
 # environment; MEM_TOTAL (default 0.9) is the share of GPU memory the sweep's processes split, so that
 # a learn stage can run beside a sweep with XLA_PYTHON_CLIENT_MEM_FRACTION set to the rest.
@@ -243,6 +246,20 @@ case "$stage" in
     for j in "${jobs[@]}"; do
       split_job "$j"
       echo "ppo $task seed $s:"; grep -h "brax_ppo:\|rror" "$OUT/ppo_${task}_s$s.log" | tail -n 14
+    done
+    ;;
+  ppo_rate)
+    # Alone on the GPU, one after the other: two processes side by side would share its rate.
+    # --seconds 1: training stops at the first evaluation after one epoch (2 M env steps).
+    for n in ${ENVS:-4096 16384}; do
+      timeout ${RATE_TIMEOUT:-240} python benchmarks/brax_ppo.py --preset gpu_rl --backend mjx \
+        --task ${TASK:-square} --seconds 1 --num-envs $n --trials 0 --out "$OUT/ppo_rate_$n" \
+        > "$OUT/ppo_rate_$n.log" 2>&1
+      grep -h "brax_ppo:\|rror" "$OUT/ppo_rate_$n.log" | tail -n 4
+      grep -h '"training/sps"' "$OUT/ppo_rate_$n/progress.jsonl" | python -c \
+        "import json,sys; [print('ppo $n envs: training/sps', round(json.loads(l)['training/sps'])) for l in sys.stdin]"
+      timeout ${RATE_TIMEOUT:-240} python benchmarks/env_throughput.py --preset gpu_rl --env-only \
+        --envs $n --task ${TASK:-square} --steps 10 --json "$OUT/env_rate_$n.json" 2>&1 | tail -n 1
     done
     ;;
 esac

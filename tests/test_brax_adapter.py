@@ -108,3 +108,24 @@ def test_ppo_trains_and_evaluates_end_to_end(tmp_path):
     with open(os.path.join(out, "result.json")) as f:
         result = json.load(f)
     assert result["eval"]["1"]["trials"] == 4 and result["env_steps"] >= 2000
+
+
+def test_ppo_budget_shorter_than_the_compile_still_trains_one_epoch(tmp_path):
+    """``--seconds`` shorter than the compile stops at the first evaluation after an update, not at
+    the one before it (which has no policy to save), and ``--trials 0`` skips the evaluation: the
+    run for brax's training rate alone."""
+    pytest.importorskip("brax")
+    script = _load_script()
+    out = str(tmp_path / "ppo_rate")
+    rc = script.main(["--preset", "cpu_rl", "--num-envs", "16", "--num-eval-envs", "8",
+                      "--batch-size", "32", "--num-minibatches", "2", "--unroll-length", "5",
+                      "--eval-every", "1000", "--policy-layers", "16", "--value-layers", "16",
+                      "--seconds", "0", "--trials", "0", "--out", out])
+    assert rc == 0
+    with open(os.path.join(out, "result.json")) as f:
+        result = json.load(f)
+    assert result["stopped_by"] == "seconds" and result["env_steps"] > 0 and result["eval"] == {}
+    with open(os.path.join(out, "progress.jsonl")) as f:
+        rows = [json.loads(line) for line in f]
+    assert any("training/sps" in r for r in rows if r["env_steps"] > 0)
+    assert os.path.exists(os.path.join(out, "params.pkl"))

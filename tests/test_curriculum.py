@@ -265,6 +265,65 @@ def test_lateral_unit_follows_the_distance_from_the_axis():
         EnvConfig(lateral_step_per_error=0.5)                   # no fine unit: a tip on the axis could not move
 
 
+def test_axial_unit_shrinks_to_the_goal_depth_in_the_last_step():
+    """With ``axial_step_per_error`` 1 the axial unit is the tip's distance from the goal midway
+    between the success depth and the bottom, within [fine, max]: a full-size step farther than one
+    step from the goal, and two saturated descents from 83 mm deep end at the goal, assembled,
+    where two full 10 mm steps end on the bottom."""
+    fields = dict(task="square", backend="kinematic", action_space="cartesian")
+    by_goal = make_env(**fields, axial_step_per_error=1.0)
+    full = make_env(**fields)
+    c = by_goal.config
+    goal = -0.5 * (c.success_depth + c.hole_depth)
+    hole_pos, hole_rot = jnp.asarray(c.hole_pos), jnp.eye(3)
+    aligned = jnp.array([0.0, 0.30343, -0.27476, 0.0, 1.54214, 1.570796])  # 20 mm above, aligned
+    for height in (0.02, -0.05, -0.083, goal + 0.0001):
+        q = kinematics.inverse_kinematics(hole_pos + jnp.array([0.0, 0.0, height]), hole_rot,
+                                          aligned, iterations=60)[0]
+        unit = np.asarray(by_goal.twist_per_action(q, hole_pos, hole_rot))
+        expected = min(max(abs(height - goal), c.fine_axial_step), c.max_translation_step)
+        assert unit[2] == pytest.approx(expected, rel=1e-3, abs=2e-6)
+        np.testing.assert_allclose(np.delete(unit, 2), np.delete(np.asarray(
+            full.twist_per_action(q, hole_pos, hole_rot)), 2), rtol=1e-6)
+    # 83 mm deep: 93 mm after one full step; a second full one ends 3 mm past the bottom.
+    q = kinematics.inverse_kinematics(hole_pos + jnp.array([0.0, 0.0, -0.083]), hole_rot,
+                                      aligned, iterations=60)[0]
+    down = jnp.zeros(6).at[2].set(-1.0)
+    start = tuple(float(x) for x in q)
+    for k, assembled in ((1.0, True), (0.0, False)):
+        env = make_env(**fields, axial_step_per_error=k, start_qpos=start)
+        state = env.step(env.step(env.reset(jax.random.PRNGKey(0)), down), down)
+        assert bool(state.metrics["success"]) is assembled
+        assert bool(state.metrics["collision"]) is not assembled
+    with pytest.raises(ConfigError, match="axial_step_per_error"):
+        EnvConfig(axial_step_per_error=-1.0)
+    with pytest.raises(ConfigError, match="fine_axial_step"):
+        EnvConfig(axial_step_per_error=1.0, fine_axial_step=0.0)
+
+
+def test_cartesian_refinement_moves_the_joints_as_the_pseudo_inverse():
+    """One pass of iterative refinement takes the damped-least-squares step to the undamped one
+    (the pseudo-inverse of the Jacobian) where the arm is far from its singular start, and with it
+    the drift of a 10 mm descent in the bore from 0.3 mm to a few hundredths of a millimetre."""
+    from mjx_assembly.env.assembly import _limited_joint_step
+    hole_pos, hole_rot = jnp.asarray(EnvConfig().hole_pos), jnp.eye(3)
+    aligned = jnp.array([0.0, 0.30343, -0.27476, 0.0, 1.54214, 1.570796])
+    q = kinematics.inverse_kinematics(hole_pos + jnp.array([0.0, 0.0, -0.04]), hole_rot, aligned,
+                                      iterations=60)[0]
+    twist = jnp.array([0.0, 0.0, -0.01, 0.0, 0.0, 0.0])
+    exact = jnp.linalg.pinv(kinematics.tip_jacobian(q)) @ twist
+    drift = {}
+    for passes in (0, 1):
+        dq = _limited_joint_step(twist, q, 0.01, 1.0, passes)
+        np.testing.assert_allclose(dq, exact, atol=0.05 * float(jnp.max(jnp.abs(exact)))
+                                   if passes else 1.0)
+        moved = kinematics.tip_pose(q + dq)[0] - kinematics.tip_pose(q)[0]
+        drift[passes] = float(jnp.linalg.norm(moved[:2]))
+    assert drift[0] > 2e-4 and drift[1] < 5e-5, drift
+    with pytest.raises(ConfigError, match="cartesian_refinement"):
+        EnvConfig(cartesian_refinement=-1)
+
+
 def test_log_scale_shaping_pays_every_halving_alike():
     """With ``shaping_lateral_scale`` / ``shaping_angle_scale`` the potential falls by the log of
     the distance from the axis and of the orientation error: halving 100 mm pays as halving 2 mm

@@ -500,7 +500,7 @@ class AssemblyEnv:
         ``fine_lateral_step``."""
         c = self.config
         coarse = jnp.asarray(self._twist_per_action)
-        if c.fine_lateral_step <= 0 and c.fine_rotation_step <= 0:
+        if c.fine_lateral_step <= 0 and c.fine_rotation_step <= 0 and c.axial_step_per_error <= 0:
             return coarse
         tip_pos, tip_rot = kinematics.tip_pose(target)
         rel = hole_rot.T @ (tip_pos - hole_pos)
@@ -526,7 +526,13 @@ class AssemblyEnv:
                                 c.max_rotation_step)
         else:
             rotation = scale(c.fine_rotation_step, c.max_rotation_step, blend_rot)
-        return jnp.concatenate([jnp.stack([lateral, lateral]), coarse[2:3], jnp.stack([rotation] * 3)])
+        if c.axial_step_per_error > 0:
+            goal = -0.5 * (c.success_depth + c.hole_depth)   # the goal's height in the hole frame
+            axial = jnp.clip(c.axial_step_per_error * jnp.abs(rel[2] - goal), c.fine_axial_step,
+                             c.max_translation_step)[None]
+        else:
+            axial = coarse[2:3]
+        return jnp.concatenate([jnp.stack([lateral, lateral]), axial, jnp.stack([rotation] * 3)])
 
     @full_float32
     def joint_step_of(self, action: jax.Array, target: jax.Array, hole_pos: jax.Array,
@@ -537,7 +543,8 @@ class AssemblyEnv:
             return action * c.max_joint_step
         twist_hole = action * self.twist_per_action(target, hole_pos, hole_rot)
         twist = jnp.concatenate([hole_rot @ twist_hole[:3], hole_rot @ twist_hole[3:]])
-        return _limited_joint_step(twist, target, c.cartesian_damping, c.max_joint_step)
+        return _limited_joint_step(twist, target, c.cartesian_damping, c.max_joint_step,
+                                   c.cartesian_refinement)
 
     @full_float32
     def action_of_twist(self, twist: jax.Array, target: jax.Array, hole_pos: jax.Array,
@@ -551,7 +558,9 @@ class AssemblyEnv:
         if c.action_space == "joint":
             return jnp.clip(_limited_joint_step(twist, target, damping, c.max_joint_step)
                             / c.max_joint_step, -1.0, 1.0)
-        if damping != c.cartesian_damping:
+        # With refinement passes the env's step is close to the undamped one, which the damped step
+        # this compensates for is not: there the action of the plain twist is the closer one.
+        if damping != c.cartesian_damping and c.cartesian_refinement == 0:
             # The env solves a Cartesian action with its own damping d, which shortens the twist
             # by sigma^2 / (sigma^2 + d) along each of the Jacobian's singular directions (at d
             # 0.01, the reward-only presets', the expert's descent drifted into the wall: MJX
@@ -682,10 +691,15 @@ class AssemblyEnv:
         return state.replace(data=data, obs=pick(fresh.obs, state.obs), info=info)
 
 
-def _limited_joint_step(twist: jax.Array, qpos: jax.Array, damping: float, max_joint_step: float):
-    """Damped-least-squares joint increment for a tip twist, shrunk as a whole to the joint limit."""
+def _limited_joint_step(twist: jax.Array, qpos: jax.Array, damping: float, max_joint_step: float,
+                        refinement: int = 0):
+    """Damped-least-squares joint increment for a tip twist, with ``refinement`` passes of
+    iterative refinement towards the undamped solution, shrunk as a whole to the joint limit."""
     jac = kinematics.tip_jacobian(qpos)
-    dq = jnp.linalg.solve(jac.T @ jac + damping * jnp.eye(6, dtype=jac.dtype), jac.T @ twist)
+    normal = jac.T @ jac + damping * jnp.eye(6, dtype=jac.dtype)
+    dq = jnp.linalg.solve(normal, jac.T @ twist)
+    for _ in range(refinement):
+        dq = dq + jnp.linalg.solve(normal, jac.T @ (twist - jac @ dq))
     return dq * jnp.minimum(1.0, max_joint_step / (jnp.max(jnp.abs(dq)) + 1e-12))
 
 

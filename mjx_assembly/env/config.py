@@ -80,6 +80,14 @@ class EnvConfig:
     cartesian_damping: float = 1e-4
     """'cartesian' only: damped-least-squares regularisation of the Jacobian inverse (m², rad²)."""
 
+    cartesian_refinement: int = 0
+    """'cartesian' only: passes of iterative refinement of the damped-least-squares joint step
+    towards the undamped one; each shrinks the step's error along a singular direction of the
+    Jacobian (value σ) by damping / (σ² + damping), and along a vanishing σ the step stays damped.
+    0 (default): the damped step alone. At damping 0.01 a 10 mm descent in the bore drifts about
+    0.3 mm sideways, most of the 0.4 mm gap, that the actor must cancel each step; with one pass
+    0.01-0.02 mm (benchmarks/LEVERS_CPU.md, session 32)."""
+
     fine_lateral_step: float = 0.0
     """'cartesian' only: lateral tip translation per step at action ±1 near the hole, m; 0 keeps
     ``max_translation_step`` everywhere (default). Near the hole means within
@@ -115,6 +123,20 @@ class EnvConfig:
     action towards the axis at 0.5 halves the distance, at 100 mm as at 1 mm, and an actor's
     constant bias moves a tip on the axis by a fraction of ``fine_lateral_step`` only. Needs
     ``fine_lateral_step`` > 0."""
+
+    axial_step_per_error: float = 0.0
+    """'cartesian' only: with > 0, the tip translation along the hole axis per step at action ±1 is
+    this times the tip's distance from the axial goal, midway between ``success_depth`` and the
+    bottom (``hole_depth``) of the observed hole, kept within [``fine_axial_step``,
+    ``max_translation_step``]; 0 (default): ``max_translation_step`` everywhere. Farther than one
+    full step from the goal the unit is the full one; at 1, the saturated descent that enters the
+    last full step lands on the goal instead of the bottom, so the actor need not grade its final
+    step: on the toy, two full steps from 81-85 mm deep (starts of difficulty 0.025) end on the
+    bottom, a collision (benchmarks/LEVERS_CPU.md, session 32)."""
+
+    fine_axial_step: float = 0.0005
+    """The smallest axial unit, m, with ``axial_step_per_error`` > 0 (a tip at the goal can still
+    move)."""
 
     fine_lateral_radius: float = 0.002
     """Lateral distance from the hole's axis, m, inside which ``fine_lateral_step`` applies."""
@@ -455,6 +477,12 @@ class EnvConfig:
             if k < 0 or (k > 0 and floor <= 0):
                 raise ConfigError(f"{per_error} must be >= 0, and > 0 only with {fine} > 0, "
                                   f"got {k} ({fine} {floor})")
+        if self.cartesian_refinement < 0:
+            raise ConfigError(f"cartesian_refinement must be >= 0, got {self.cartesian_refinement}")
+        if self.axial_step_per_error < 0 or not 0.0 < self.fine_axial_step <= self.max_translation_step:
+            raise ConfigError(f"axial_step_per_error must be >= 0 and fine_axial_step in (0, "
+                              f"max_translation_step = {self.max_translation_step}], got "
+                              f"{self.axial_step_per_error} and {self.fine_axial_step}")
         if not 0.0 <= self.fine_rotation_step <= self.max_rotation_step:
             raise ConfigError(f"fine_rotation_step must lie in [0, max_rotation_step = "
                               f"{self.max_rotation_step}], got {self.fine_rotation_step}")

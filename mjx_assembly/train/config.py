@@ -382,6 +382,14 @@ _GUIDED = dict(expert_fraction=0.25, expert_noise=0.0, bc_weight=100.0, bc_q_nor
 # steps), unmeasured on a GPU. On the CPU the curriculum moves in half steps (0.025): with 0.05 one
 # seed of five never got past difficulty 0.75, with 0.025 all five reached the paper's pose
 # (LEVERS_CPU.md, end of session 12); the GPU's many more episodes per chunk keep 0.05.
+# The CPU preset also steps as a controller would: one refinement pass of the damped-least-squares
+# joint step (at damping 0.01 a 10 mm descent drifted 0.3 mm sideways, most of the 0.4 mm gap) and
+# an axial unit that shrinks to the distance from a goal depth inside the bore (two full steps from
+# the first rungs' starts ended on the bottom). With 32 envs per seed the learner met both as
+# collisions on the first rungs, and two of three sets of three keys stayed 0 of 3 for 200 chunks;
+# with them those keys learnt (LEVERS_CPU.md, session 32). Unmeasured on the GPU, so gpu_rl keeps
+# the plain step.
+_CPU_STEP = dict(cartesian_refinement=1, axial_step_per_error=1.0)
 _RL = dict(twin_critics=True, target_noise=0.2, policy_delay=2, exploration_noise=0.1,
            exploration_noise_min=0.01, greedy_fraction=0.0625, n_step=3, max_episode_steps=300,
            reward_scale=0.01, success_reward=300.0, action_penalty=0.0, saturation_penalty=1.0,
@@ -419,12 +427,13 @@ PRESETS: dict[str, Preset] = {
     "cpu_rl": Preset(
         "reward only, no scripted expert anywhere: kinematic toy, a start-state curriculum from "
         "inside the bore out to the paper's start pose (inverse kinematics, difficulty raised "
-        "with the success rate), Cartesian actions whose units follow the error, hole-frame pose "
+        "with the success rate), Cartesian actions whose units follow the error (along the axis "
+        "too, and with a refined joint step), hole-frame pose "
         "observed by both agents, log-scale shaping towards the assembled pose, r_vc 300 with the "
         "success value bonus, a penalty on saturated actor logits, TD3 tricks, and a slow average "
         "of the actor's weights as the evaluated actor; CPU-sized.",
-        {**_CPU_SMALL, "num_envs": 32, "total_episodes": 20_000, **_RL, "actor_average_rate": 0.0004,
-         "curriculum_step": 0.025}),
+        {**_CPU_SMALL, "num_envs": 32, "total_episodes": 20_000, **_RL, **_CPU_STEP,
+         "actor_average_rate": 0.0004, "curriculum_step": 0.025}),
     "gpu_rl": Preset(
         "the levers of cpu_rl on the mjx env at GPU scale: 4096 envs, batch 4096, 16 updates per "
         "vector step.",
