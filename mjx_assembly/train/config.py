@@ -448,8 +448,9 @@ PRESETS: dict[str, Preset] = {
 # honestly while it trains (greedy_success_rate); both are flags like any other, shown in
 # train.py's start-up line.
 #
-# Without a GPU: the guided CPU preset (the reward-only cpu_rl takes ~14 min of a 2-core CPU and its
-# last checkpoint assembles in 4 seeds of 5; checkpoints/README.md, dmddpg_square_rl_cpu).
+# Without a GPU: the guided CPU preset (the reward-only cpu_rl takes 30 min or more of a 2-core CPU
+# to reach the paper's start: 42-122 chunks of 9-15 s, 11 of 12 seed runs in 200 chunks;
+# benchmarks/LEVERS_CPU.md, session 32).
 DEFAULT_CPU_PRESET = "cpu_guided"
 DEFAULT_CPU_OVERRIDES: dict[str, Any] = {"total_episodes": 400, "greedy_fraction": 0.125}
 # Measured (benchmarks/LEVERS_CPU.md, "The default CPU run"): seeds 0, 1, 2.
