@@ -18,6 +18,10 @@ from mjx_assembly.train.trainer import next_difficulty
 from repo_scripts import load_script
 
 NUM_ENVS, STEPS = 8, 7
+# brax_ppo.py at the size of a CPU test: few envs, one-layer nets of 16.
+TINY_PPO = ["--preset", "cpu_rl", "--num-envs", "16", "--num-eval-envs", "8", "--batch-size", "32",
+            "--num-minibatches", "2", "--unroll-length", "5", "--policy-layers", "16",
+            "--value-layers", "16"]
 
 
 def _load_script():
@@ -99,11 +103,9 @@ def test_ppo_trains_and_evaluates_end_to_end(tmp_path):
     pytest.importorskip("brax")
     script = _load_script()
     out = str(tmp_path / "ppo")
-    rc = script.main(["--preset", "cpu_rl", "--num-envs", "16", "--num-eval-envs", "8",
-                      "--batch-size", "32", "--num-minibatches", "2", "--unroll-length", "5",
-                      "--eval-every", "2000", "--max-steps", "2000", "--policy-layers", "16",
-                      "--value-layers", "16", "--eval-backend", "kinematic", "--experiments", "1",
-                      "--trials", "4", "--out", out])
+    rc = script.main([*TINY_PPO, "--eval-every", "2000", "--max-steps", "2000",
+                      "--eval-backend", "kinematic", "--experiments", "1", "--trials", "4",
+                      "--out", out])
     assert rc == 0
     with open(os.path.join(out, "result.json")) as f:
         result = json.load(f)
@@ -117,10 +119,8 @@ def test_ppo_budget_shorter_than_the_compile_still_trains_one_epoch(tmp_path):
     pytest.importorskip("brax")
     script = _load_script()
     out = str(tmp_path / "ppo_rate")
-    rc = script.main(["--preset", "cpu_rl", "--num-envs", "16", "--num-eval-envs", "8",
-                      "--batch-size", "32", "--num-minibatches", "2", "--unroll-length", "5",
-                      "--eval-every", "1000", "--policy-layers", "16", "--value-layers", "16",
-                      "--seconds", "0", "--trials", "0", "--out", out])
+    rc = script.main([*TINY_PPO, "--eval-every", "1000", "--seconds", "0", "--trials", "0",
+                      "--out", out])
     assert rc == 0
     with open(os.path.join(out, "result.json")) as f:
         result = json.load(f)

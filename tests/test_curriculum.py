@@ -19,6 +19,7 @@ from mjx_assembly.eval.config import eval_env_config
 from mjx_assembly.train.config import preset
 from mjx_assembly.train.trainer import make_train
 from test_kinematics import _mdh_chain
+from test_uncertainty import ALIGNED_20MM
 
 # The toy with the curriculum and a drawn hole pose (the gpu_rl ranges), few envs.
 CURRICULUM_ENV = dict(backend="kinematic", action_space="cartesian", obs_relative_pose=True,
@@ -226,7 +227,7 @@ def test_rotation_unit_follows_the_orientation_error():
     by_error = make_env(task="square", backend="kinematic", action_space="cartesian",
                         fine_rotation_step=fine_unit, rotation_step_per_error=k)
     hole_pos, hole_rot = jnp.asarray(by_error.config.hole_pos), jnp.eye(3)
-    aligned = jnp.array([0.0, 0.30343, -0.27476, 0.0, 1.54214, 1.570796])  # 20 mm above, aligned
+    aligned = jnp.array(ALIGNED_20MM)  # 20 mm above the hole, aligned
     for degrees in (0.0, 1.0, 3.0, 10.0):
         turn = kinematics.quaternion_to_rotation(kinematics.axis_angle_quaternion([1.0, 0.0, 0.0],
                                                                                   math.radians(degrees)))
@@ -250,7 +251,7 @@ def test_lateral_unit_follows_the_distance_from_the_axis():
     by_error = make_env(task="square", backend="kinematic", action_space="cartesian",
                         fine_lateral_step=fine_unit, lateral_step_per_error=k)
     hole_pos, hole_rot = jnp.asarray(by_error.config.hole_pos), jnp.eye(3)
-    aligned = jnp.array([0.0, 0.30343, -0.27476, 0.0, 1.54214, 1.570796])  # 20 mm above, aligned
+    aligned = jnp.array(ALIGNED_20MM)  # 20 mm above the hole, aligned
     for offset, height in ((0.0, 0.02), (0.001, 0.02), (0.006, -0.03), (0.05, 0.1)):
         q = kinematics.inverse_kinematics(hole_pos + jnp.array([0.0, offset, height]), hole_rot,
                                           aligned, iterations=60)[0]
@@ -276,7 +277,7 @@ def test_axial_unit_shrinks_to_the_goal_depth_in_the_last_step():
     c = by_goal.config
     goal = -0.5 * (c.success_depth + c.hole_depth)
     hole_pos, hole_rot = jnp.asarray(c.hole_pos), jnp.eye(3)
-    aligned = jnp.array([0.0, 0.30343, -0.27476, 0.0, 1.54214, 1.570796])  # 20 mm above, aligned
+    aligned = jnp.array(ALIGNED_20MM)  # 20 mm above the hole, aligned
     for height in (0.02, -0.05, -0.083, goal + 0.0001):
         q = kinematics.inverse_kinematics(hole_pos + jnp.array([0.0, 0.0, height]), hole_rot,
                                           aligned, iterations=60)[0]
@@ -307,18 +308,15 @@ def test_cartesian_refinement_moves_the_joints_as_the_pseudo_inverse():
     the drift of a 10 mm descent in the bore from 0.3 mm to a few hundredths of a millimetre."""
     from mjx_assembly.env.assembly import _limited_joint_step
     hole_pos, hole_rot = jnp.asarray(EnvConfig().hole_pos), jnp.eye(3)
-    aligned = jnp.array([0.0, 0.30343, -0.27476, 0.0, 1.54214, 1.570796])
+    aligned = jnp.array(ALIGNED_20MM)
     q = kinematics.inverse_kinematics(hole_pos + jnp.array([0.0, 0.0, -0.04]), hole_rot, aligned,
                                       iterations=60)[0]
     twist = jnp.array([0.0, 0.0, -0.01, 0.0, 0.0, 0.0])
     exact = jnp.linalg.pinv(kinematics.tip_jacobian(q)) @ twist
-    drift = {}
-    for passes in (0, 1):
-        dq = _limited_joint_step(twist, q, 0.01, 1.0, passes)
-        np.testing.assert_allclose(dq, exact, atol=0.05 * float(jnp.max(jnp.abs(exact)))
-                                   if passes else 1.0)
-        moved = kinematics.tip_pose(q + dq)[0] - kinematics.tip_pose(q)[0]
-        drift[passes] = float(jnp.linalg.norm(moved[:2]))
+    steps = {passes: _limited_joint_step(twist, q, 0.01, 1.0, passes) for passes in (0, 1)}
+    np.testing.assert_allclose(steps[1], exact, atol=0.05 * float(jnp.max(jnp.abs(exact))))
+    drift = {passes: float(jnp.linalg.norm(
+        (kinematics.tip_pose(q + dq)[0] - kinematics.tip_pose(q)[0])[:2])) for passes, dq in steps.items()}
     assert drift[0] > 2e-4 and drift[1] < 5e-5, drift
     with pytest.raises(ConfigError, match="cartesian_refinement"):
         EnvConfig(cartesian_refinement=-1)
