@@ -135,6 +135,27 @@ def test_learn_summary_of_a_kept_run_matches_its_committed_summary():
     assert [tail(line) for line in lines] == [tail(line) for line in kept]
 
 
+def test_keep_run_keeps_what_the_summaries_read(tmp_path):
+    """keep_run.py's slim copy of a real run (session 31, key set 2) gives learn_summary.py the
+    same lines as the run with every key, at a fraction of the bytes."""
+    learn_summary = load_script("benchmarks/learn_summary.py")
+    keep_run = load_script("benchmarks/keep_run.py")
+    kept = os.path.join(ROOT, "benchmarks", "cpu_2026-12-23_s31", "runs", "preset_b2")
+    live = tmp_path / "live"
+    live.mkdir()
+    shutil.copy(os.path.join(kept, "config.json"), live / "config.json")
+    with gzip.open(os.path.join(kept, "metrics.jsonl.gz"), "rb") as f, open(live / "metrics.jsonl", "wb") as g:
+        g.write(f.read())
+    slim = keep_run.keep_run(str(live), str(tmp_path / "slim"))
+    assert os.path.getsize(slim) < os.path.getsize(os.path.join(kept, "metrics.jsonl.gz")) / 4
+
+    def tails(path):
+        return [line[line.index(" (seed index"):] for line in learn_summary.summary(path)]
+    assert tails(str(tmp_path / "slim")) == tails(str(live))
+    with pytest.raises(FileNotFoundError, match="no metrics.jsonl"):
+        keep_run.keep_run(str(tmp_path / "slim"), str(tmp_path / "again"))
+
+
 def test_bad_json_line(tmp_path):
     path = synthetic_run(str(tmp_path / "r"), chunks=2)
     with open(os.path.join(path, "metrics.jsonl"), "a") as f:
