@@ -17,6 +17,8 @@ import json
 import os
 import shutil
 
+from mjx_assembly.train.logs import PACKED_METRICS_FILE, read_metrics
+
 SUMMARY_KEYS = ("chunk", "episodes", "env_steps", "wall_time", "greedy_success_rate",
                 "curriculum_difficulty", "success_rate", "collision_rate", "mean_episode_return",
                 "learner_success_rate")
@@ -26,17 +28,12 @@ SUMMARY_KEYS = ("chunk", "episodes", "env_steps", "wall_time", "greedy_success_r
 def keep_run(run_dir: str, dest: str, keys: tuple[str, ...] | None = SUMMARY_KEYS) -> str:
     """Copy ``run_dir``'s config.json and its metrics (only ``keys``; all if None) gzipped to
     ``dest``; returns the path of the metrics file written."""
-    src = os.path.join(run_dir, "metrics.jsonl")
-    if not os.path.exists(src):
-        raise FileNotFoundError(f"{run_dir!r}: no metrics.jsonl (not a train.py run directory)")
+    rows = read_metrics(run_dir)
     os.makedirs(dest, exist_ok=True)
     shutil.copyfile(os.path.join(run_dir, "config.json"), os.path.join(dest, "config.json"))
-    out = os.path.join(dest, "metrics.jsonl.gz")
-    with open(src) as f, gzip.open(out, "wt") as g:
-        for line in f:
-            if not line.strip():
-                continue
-            row = json.loads(line)
+    out = os.path.join(dest, PACKED_METRICS_FILE)
+    with gzip.open(out, "wt") as g:
+        for row in rows:
             if keys is not None:
                 row = {k: row[k] for k in keys if k in row}
             g.write(json.dumps(row) + "\n")

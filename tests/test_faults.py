@@ -13,6 +13,7 @@ persistent compilation cache); the in-process checks reuse one abstract learner 
 from __future__ import annotations
 
 import glob
+import gzip
 import json
 import os
 import random
@@ -371,6 +372,16 @@ def test_fresh_run_over_a_run_refused_and_overwrite_starts_over(base, jax_cache,
     lines = _lines(capsys.readouterr().err)
     assert len(lines) == 1 and "already holds a run" in lines[0] and "--resume" in lines[0], lines
     assert before == {n: open(os.path.join(run, n)).read() for n in before}  # nothing touched
+
+    # The shipped policies keep their metrics packed: that is a run's record as well.
+    packed = str(tmp_path / "packed")
+    os.makedirs(packed)
+    with open(os.path.join(base, "metrics.jsonl"), "rb") as f, \
+            gzip.open(os.path.join(packed, "metrics.jsonl.gz"), "wb") as g:
+        g.write(f.read())
+    with pytest.raises(SystemExit):
+        train.main(TINY + ["--out", packed, "--max-chunks", "2"])
+    assert "already holds a run (metrics.jsonl.gz)" in _lines(capsys.readouterr().err)[0]
 
     # A run killed before its first checkpoint: config.json and rows, no checkpoints/.
     early = str(tmp_path / "early")

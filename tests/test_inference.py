@@ -15,6 +15,7 @@ import pytest
 from mjx_assembly import inference
 from mjx_assembly.eval.export import export_policy
 from mjx_assembly.eval.policies import load_run
+from mjx_assembly.train.logs import metrics_file, read_metrics
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
@@ -24,6 +25,13 @@ def exported(request, tmp_path_factory):
     out = str(tmp_path_factory.mktemp(request.param))
     export_policy(os.path.join(ROOT, "checkpoints", request.param), out)
     return out
+
+
+def test_export_of_a_shipped_policy_carries_its_packed_metrics(exported):
+    """The shipped folders keep metrics.jsonl.gz only; an export of one keeps that record as is."""
+    assert metrics_file(exported) == os.path.join(exported, "metrics.jsonl.gz")
+    rows = read_metrics(exported)
+    assert rows and [r["chunk"] for r in rows] == list(range(1, len(rows) + 1))
 
 
 def _observations(size: int, n: int = 64) -> np.ndarray:

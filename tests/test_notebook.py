@@ -48,7 +48,7 @@ def test_notebook_runs_on_a_given_run_dir(tmp_path):
 def test_notebook_defaults_to_the_shipped_runs(tmp_path):
     nb = _execute(tmp_path, {"MJX_ASSEMBLY_RUNS": "", "MJX_ASSEMBLY_PLOTS_OUT": ""})
     text = "".join(o.get("text", "") for c in nb.cells for o in c.get("outputs", []))
-    assert "dmddpg_square_rl_gpu_mjx: DMDDPG, task square, 1 seed(s), 111 chunks" in text
+    assert "dmddpg_square_rl_gpu_mjx: DMDDPG, task square, 1 seed(s), 76 chunks" in text
     assert "dmddpg_round_rl_gpu_mjx seed 0: chunk 23," in text  # time to solve, from its metrics
 
 

@@ -152,8 +152,11 @@ def test_keep_run_keeps_what_the_summaries_read(tmp_path):
     def tails(path):
         return [line[line.index(" (seed index"):] for line in learn_summary.summary(path)]
     assert tails(str(tmp_path / "slim")) == tails(str(live))
+    keep_run.keep_run(str(tmp_path / "slim"), str(tmp_path / "again"))  # a kept folder keeps again
+    assert tails(str(tmp_path / "again")) == tails(str(live))
+    (tmp_path / "empty").mkdir()
     with pytest.raises(FileNotFoundError, match="no metrics.jsonl"):
-        keep_run.keep_run(str(tmp_path / "slim"), str(tmp_path / "again"))
+        keep_run.keep_run(str(tmp_path / "empty"), str(tmp_path / "none"))
 
 
 def test_bad_json_line(tmp_path):

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import gzip
 import json
 import os
 import subprocess
@@ -96,8 +97,9 @@ RESUMED = TINY + ["--algo", "maddpg", "--seed", "3", "--actor-average-rate", "0.
 
 def test_stop_and_resume_matches_straight_run(tmp_path, jax_cache):
     """Two chunks, then a row of a chunk that was never checkpointed (what a kill after chunk 3
-    leaves with its checkpoint at 2), then --resume to chunk 4: the extra row is dropped, and the
-    rows and the learner state equal those of a straight 4-chunk run bit for bit. The split run
+    leaves with its checkpoint at 2), its metrics packed as the shipped policies' are
+    (metrics.jsonl.gz), then --resume to chunk 4: the record is unpacked, the extra row is dropped,
+    and the rows and the learner state equal those of a straight 4-chunk run bit for bit. The split run
     keeps actor snapshots every chunk through the resume: each is the evaluated actor (the slow
     average here) of the straight run's checkpoint of that chunk."""
     straight, split = str(tmp_path / "straight"), str(tmp_path / "split")
@@ -109,6 +111,10 @@ def test_stop_and_resume_matches_straight_run(tmp_path, jax_cache):
         last = json.loads(f.readlines()[-1])
     with open(os.path.join(split, "metrics.jsonl"), "a") as f:
         f.write(json.dumps({**last, "chunk": 3}) + "\n")
+    with open(os.path.join(split, "metrics.jsonl"), "rb") as f, \
+            gzip.open(os.path.join(split, "metrics.jsonl.gz"), "wb") as g:
+        g.write(f.read())
+    os.remove(os.path.join(split, "metrics.jsonl"))  # packed, as the shipped policies' metrics are
     proc = _run(["--out", split, "--resume", "--max-chunks", "4", "--no-progress", "--no-tensorboard"],
                 jax_cache)
     assert proc.returncode == 0, proc.stderr[-3000:]
@@ -125,6 +131,7 @@ def test_stop_and_resume_matches_straight_run(tmp_path, jax_cache):
                     for l in f]
 
     assert [r["chunk"] for r in rows(split)] == [1, 2, 3, 4]
+    assert not os.path.exists(os.path.join(split, "metrics.jsonl.gz"))
     assert rows(split) == rows(straight)
 
     snapshots = os.path.join(split, "snapshots")

@@ -146,6 +146,15 @@ def _has_gpu() -> bool:
     return jax.default_backend() in ("gpu", "cuda", "rocm")
 
 
+def _compile_hint(config: TrainConfig) -> str:
+    """How long the chunk's compile takes here, from what was measured (RESULTS.md)."""
+    if not _has_gpu():
+        return "10-60 s on a CPU"
+    if config.env.backend == "mjx":
+        return "about 2 min for MJX on one H100 or H200, less from JAX's compilation cache"
+    return "15-25 s for the kinematic toy on one H100"
+
+
 def resolve(argv: list[str] | None = None):
     """Parse and validate everything (no compilation): (args, config, preset name, run dir)."""
     parser = build_parser()
@@ -289,7 +298,7 @@ def main(argv: list[str] | None = None) -> int:
         chunk, wall_offset = 0, 0.0
     write_json(os.path.join(out, "config.json"), config_json)
     snapshots = Snapshots(out, config, config_json)
-    with Ticker("train.py: compiling the training chunk (XLA; 10-60 s on a CPU)"):
+    with Ticker(f"train.py: compiling the training chunk (XLA; {_compile_hint(config)})"):
         compiled = run_chunk.lower(state).compile()
     compile_s = time.time() - t_compile
     print(f"train.py: {config.agent.algo} on {config.env.task} ({config.env.backend}), preset {preset_name}, "

@@ -20,13 +20,14 @@ from mjx_assembly.eval.config import EvalError
 from mjx_assembly.eval.policies import LoadedRun, load_run, read_run_config
 from mjx_assembly.eval.writers import config_dict
 from mjx_assembly.train.checkpoint import save_actor
+from mjx_assembly.train.logs import metrics_file
 
 
 def export_policy(run_dir: str, out_dir: str, step: int | None = None) -> int:
     """Copy a train.py run's evaluated actor (``load_run``: the online parameters, or their slow
     average with ``actor_average_rate > 0``) into ``out_dir`` as a small run directory.
 
-    The result (``config.json``, ``metrics.jsonl``, ``checkpoints/<step>/``) loads with
+    The result (``config.json``, the run's metrics file, ``checkpoints/<step>/``) loads with
     ``eval.py --checkpoint out_dir`` like the full run, but holds kilobytes instead of the learner
     state (replay buffer, env states, optimizer moments), so trained policies can ship in the repo.
     It also holds the actor for numpy alone (``write_numpy_actor``). Returns the exported step.
@@ -38,9 +39,9 @@ def export_policy(run_dir: str, out_dir: str, step: int | None = None) -> int:
         json.dump({**config, "exported_from": {"run_dir": os.path.normpath(run_dir), "step": run.step,
                                                "actor": run.actor}},
                   f, indent=1)
-    metrics = os.path.join(run_dir, "metrics.jsonl")
-    if os.path.exists(metrics):
-        shutil.copyfile(metrics, os.path.join(out_dir, "metrics.jsonl"))
+    metrics = metrics_file(run_dir)
+    if metrics is not None:
+        shutil.copyfile(metrics, os.path.join(out_dir, os.path.basename(metrics)))
     save_actor(os.path.join(out_dir, "checkpoints"), run.step, run.actor_params)
     write_numpy_actor(run, out_dir)
     return run.step

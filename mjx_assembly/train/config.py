@@ -457,24 +457,21 @@ DEFAULT_CPU_OVERRIDES: dict[str, Any] = {"total_episodes": 400, "greedy_fraction
 DEFAULT_CPU_EXPECTED = ("expected on the kinematic toy: 100% noise-free success from chunk 5-12 on, "
                         "and 32/32 of eval.py's deterministic trials (seeds 0-2 measured)")
 # With a GPU: reward only on MJX contact physics. Experiment 2's far corner (the untilted hole at
-# y = 1.3 m) is not learnt once and kept: square seed 2's evaluated actor passed it at chunk 30,
+# y = 1.2-1.3 m) is not learnt once and kept: square seed 2's evaluated actor passed it at chunk 30,
 # missed it at chunks 40 and 50 (20 and 238 of 256 MJX trials) and held it at 60, 70, 80 and 88;
 # round seed 2's at 40, 45, 65 and 74; seed-2 runs stopped at 38-44 chunks failed it. 300,000
-# episodes ends those two runs at chunks 66 and 74, inside what held; 250,000 (the budget of the
-# no-flag run of session 28, square seed 0, 256/256 in each experiment) would end square seed 2 at
-# chunk 56. At 300,000 itself (session 31, the no-flag run with --task square --seed 1, 75 chunks)
-# the same corner was missed at chunk 40 (17 of 256 toy trials) and held from 50 to the end, and
-# the export assembled 256/256 on MJX in each experiment. A checkpoint holds the whole learner state
-# (1.25 GB with the 4 M replay), so the run saves every 100 chunks and at its end
-# (benchmarks/RESULTS.md, sessions 26-28 and 31).
+# episodes (66-76 chunks) ends those runs inside what held. Run at that budget, the no-flag command
+# assembled 256/256 on MJX in each experiment for square seeds 0-2 and round seed 0; round seed 1
+# held the corner at chunks 50-60 (toy) and lost it again by its end (236 of 256 on MJX at chunk
+# 74). A checkpoint holds the whole learner state (1.25 GB with the 4 M replay), so the run saves
+# every 100 chunks and at its end (benchmarks/RESULTS.md, sessions 26-28, 31, 33 and 34).
 DEFAULT_GPU_PRESET = "gpu_rl"
 DEFAULT_GPU_OVERRIDES: dict[str, Any] = {"total_episodes": 300_000, "checkpoint_every": 100}
-DEFAULT_GPU_EXPECTED = ("measured on one H200: >= 90% noise-free success after 67-185 s of "
-                        "training (seeds 0-2, both holes); on MJX, 256 of eval.py's trials per "
-                        "experiment, >= 95% in each of experiments 1-4 for every run evaluated "
-                        "that trained 52 chunks or more (6 runs: seeds 0-2 of the square hole, 0 "
-                        "and 2 of the round one) and for round seed 1 at 42; seed-2 runs stopped "
-                        "at 38-44 chunks missed the untilted hole at the far edge of experiment 2")
+DEFAULT_GPU_EXPECTED = ("measured with this command on one H200 or H100 (square seeds 0-2, round "
+                        "seeds 0-1): >= 90% noise-free success after 88-132 s of training; on MJX, "
+                        "256 of eval.py's trials per experiment, >= 95% in each of experiments 1-4 "
+                        "for 4 of the 5 runs, round seed 1 92% in experiment 2 (collisions at its "
+                        "far edge)")
 
 
 def preset(name: str, **settings: Any) -> TrainConfig:

@@ -40,7 +40,7 @@ def startup_line(user_args: list[str], gpu: bool = False) -> str:
     if gpu:
         return (f"train.py: GPU found: running the reward-only '{name}' preset (MJX contact "
                 f"physics, no scripted expert anywhere, a start-state curriculum) with a first-run "
-                f"budget, 4-6 minutes on one H200 (compile included). The same run: {same}\n"
+                f"budget, 5-8 minutes on one H200 or H100 (compile included). The same run: {same}\n"
                 f"    The paper's run (Table 3's settings; from reward alone it did not learn "
                 f"here): python train.py --preset paper{rest}")
     return (f"train.py: no GPU found: running the expert-guided '{name}' preset "

@@ -10,12 +10,48 @@ NaN / inf, zeroed by the env), ``nonfinite_loss_steps`` (vector steps with a non
 
 from __future__ import annotations
 
+import gzip
 import json
 import math
 import os
-from typing import Any, Iterable
+import shutil
+from typing import IO, Any, Iterable
 
 from tqdm import tqdm
+
+
+METRICS_FILE = "metrics.jsonl"
+PACKED_METRICS_FILE = METRICS_FILE + ".gz"
+"""The gzipped form of a run's metrics, kept where only the finished record is read (the shipped
+policies under ``checkpoints/``, the run folders under ``benchmarks/``): a run's metrics shrink
+about fourfold, and the repository travels whole to a GPU machine under a size limit."""
+
+
+def metrics_file(run_dir: str) -> str | None:
+    """The path of ``run_dir``'s metrics: ``metrics.jsonl``, else ``metrics.jsonl.gz``, else None."""
+    for name in (METRICS_FILE, PACKED_METRICS_FILE):
+        path = os.path.join(run_dir, name)
+        if os.path.isfile(path):
+            return path
+    return None
+
+
+def open_metrics(path: str) -> IO[str]:
+    """``path`` (a metrics file, plain or gzipped by its name) opened for reading as text."""
+    return gzip.open(path, "rt") if path.endswith(".gz") else open(path)
+
+
+def unpack_metrics(run_dir: str) -> None:
+    """Where a run holds only ``metrics.jsonl.gz``, write it out as ``metrics.jsonl`` (and drop the
+    packed copy), so that a resumed run appends to its own record rather than starting a new one."""
+    plain, packed = (os.path.join(run_dir, n) for n in (METRICS_FILE, PACKED_METRICS_FILE))
+    if os.path.exists(plain) or not os.path.exists(packed):
+        return
+    tmp = f"{plain}.tmp{os.getpid()}"
+    with gzip.open(packed, "rb") as src, open(tmp, "wb") as dst:
+        shutil.copyfileobj(src, dst)
+    os.replace(tmp, plain)
+    os.remove(packed)
 
 
 def _mean(value: Any) -> float | None:
@@ -33,8 +69,9 @@ class MetricsWriter:
     """Appends rows to ``run_dir/metrics.jsonl``; mirrors scalars to TensorBoard if available."""
 
     def __init__(self, run_dir: str, tensorboard: bool = True, resume_from_chunk: int | None = None):
-        self.path = os.path.join(run_dir, "metrics.jsonl")
+        self.path = os.path.join(run_dir, METRICS_FILE)
         if resume_from_chunk is not None:
+            unpack_metrics(run_dir)
             self._truncate(resume_from_chunk)
         self._file = open(self.path, "a")
         self._tb = None
@@ -77,7 +114,11 @@ class MetricsWriter:
 
 
 def read_metrics(run_dir: str) -> list[dict]:
-    with open(os.path.join(run_dir, "metrics.jsonl")) as f:
+    """The rows of ``run_dir``'s metrics (plain or packed); FileNotFoundError if it has none."""
+    path = metrics_file(run_dir)
+    if path is None:
+        raise FileNotFoundError(f"{run_dir!r}: no {METRICS_FILE} (not a train.py run directory)")
+    with open_metrics(path) as f:
         return [json.loads(line) for line in f if line.strip()]
 
 

@@ -15,11 +15,13 @@ import shutil
 import signal
 import threading
 
+from mjx_assembly.train.logs import METRICS_FILE, PACKED_METRICS_FILE
+
 LOCK_NAME = ".lock"
 SNAPSHOT_DIR = "snapshots"
 """Where a run keeps its actor snapshots (``TrainConfig.snapshot_every``): a run directory itself."""
-RUN_FILES = ("config.json", "metrics.jsonl", "checkpoints", "checkpoints.damaged", "tensorboard",
-             SNAPSHOT_DIR)
+RUN_FILES = ("config.json", METRICS_FILE, PACKED_METRICS_FILE, "checkpoints", "checkpoints.damaged",
+             "tensorboard", SNAPSHOT_DIR)
 """What a train.py run writes into its directory (what ``--overwrite`` removes)."""
 
 
@@ -55,7 +57,7 @@ class RunDirLock:
 def existing_run(directory: str) -> list[str]:
     """The files of a run already in ``directory`` (an empty ``checkpoints/`` does not count)."""
     found = []
-    for name in ("config.json", "metrics.jsonl", "checkpoints"):
+    for name in ("config.json", METRICS_FILE, PACKED_METRICS_FILE, "checkpoints"):
         path = os.path.join(directory, name)
         if os.path.isdir(path) and not os.listdir(path):
             continue

@@ -15,7 +15,6 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import gzip
 import json
 import math
 import os
@@ -29,6 +28,7 @@ import numpy as np
 from mjx_assembly.cli_fields import OneLineParser
 from mjx_assembly.names import LOSS_KEYS, PLOT_TASK_TITLES, display_name
 from mjx_assembly.train.config import run_identity
+from mjx_assembly.train.logs import metrics_file, open_metrics
 
 FIGURES = {
     "cumulative_average_return": "Cumulative average total reward per episode (Figs 11, 14, 16)",
@@ -69,16 +69,13 @@ class Run:
 def load_run(path: str, label: str | None = None) -> Run:
     """Read ``path/metrics.jsonl`` (and ``config.json`` if present) into a :class:`Run`.
 
-    ``metrics.jsonl.gz`` stands in for a missing ``metrics.jsonl``: the run folders kept under
-    ``benchmarks/`` are stored gzipped, and the summaries there read them as they are."""
-    metrics_path = os.path.join(path, "metrics.jsonl")
-    opener = open
-    if not os.path.exists(metrics_path) and os.path.exists(metrics_path + ".gz"):
-        metrics_path, opener = metrics_path + ".gz", gzip.open
-    if not os.path.exists(metrics_path):
+    ``metrics.jsonl.gz`` stands in for a missing ``metrics.jsonl`` (``logs.PACKED_METRICS_FILE``:
+    the shipped policies and the run folders kept under ``benchmarks/``)."""
+    metrics_path = metrics_file(path)
+    if metrics_path is None:
         raise PlotError(f"{path!r}: no metrics.jsonl (not a train.py run directory)")
     rows = []
-    with opener(metrics_path, "rt") as f:
+    with open_metrics(metrics_path) as f:
         for n, line in enumerate(f, 1):
             if line.strip():
                 try:
