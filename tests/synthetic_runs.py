@@ -1,10 +1,13 @@
 """Fake train.py run directories for the plotting and notebook tests: curves that rise like a
-learning run, written in train.py's metrics.jsonl format without training anything."""
+learning run, written in train.py's metrics.jsonl format without training anything; and the packed
+form of a run's metrics that the shipped policies keep."""
 
 from __future__ import annotations
 
+import gzip
 import json
 import os
+import shutil
 
 import numpy as np
 
@@ -71,3 +74,14 @@ def synthetic_run(path: str, algo: str = "dmddpg", task: str = "square", num_see
                     out[k] = None if num_seeds == 1 else [None] * num_seeds
             f.write(json.dumps(out) + "\n")
     return path
+
+
+def pack_metrics(run_dir: str, dest: str) -> None:
+    """Write ``run_dir/metrics.jsonl`` gzipped as ``dest/metrics.jsonl.gz``, the form the shipped
+    policies keep; packed in place (``dest`` is ``run_dir``) the plain file goes."""
+    os.makedirs(dest, exist_ok=True)
+    plain = os.path.join(run_dir, "metrics.jsonl")
+    with open(plain, "rb") as f, gzip.open(os.path.join(dest, "metrics.jsonl.gz"), "wb") as g:
+        shutil.copyfileobj(f, g)
+    if os.path.samefile(run_dir, dest):
+        os.remove(plain)

@@ -13,7 +13,6 @@ persistent compilation cache); the in-process checks reuse one abstract learner 
 from __future__ import annotations
 
 import glob
-import gzip
 import json
 import os
 import random
@@ -40,6 +39,7 @@ from mjx_assembly.eval.policies import load_run  # noqa: E402
 from mjx_assembly.train.rundir import TermSignal  # noqa: E402
 from mjx_assembly.train.config import TrainConfig  # noqa: E402
 from mjx_assembly.train.trainer import make_train, seed_key  # noqa: E402
+from synthetic_runs import pack_metrics  # noqa: E402
 
 # In-process restores of damaged steps leave orbax read coroutines behind; pytest reports them
 # (its own hook replaces the one checkpointing installs for the CLI, whose stderr is checked here).
@@ -375,10 +375,7 @@ def test_fresh_run_over_a_run_refused_and_overwrite_starts_over(base, jax_cache,
 
     # The shipped policies keep their metrics packed: that is a run's record as well.
     packed = str(tmp_path / "packed")
-    os.makedirs(packed)
-    with open(os.path.join(base, "metrics.jsonl"), "rb") as f, \
-            gzip.open(os.path.join(packed, "metrics.jsonl.gz"), "wb") as g:
-        g.write(f.read())
+    pack_metrics(base, packed)
     with pytest.raises(SystemExit):
         train.main(TINY + ["--out", packed, "--max-chunks", "2"])
     assert "already holds a run (metrics.jsonl.gz)" in _lines(capsys.readouterr().err)[0]

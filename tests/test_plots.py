@@ -9,7 +9,7 @@ import pytest
 
 from mjx_assembly.viz import plots
 from repo_scripts import load_script
-from synthetic_runs import synthetic_run
+from synthetic_runs import pack_metrics, synthetic_run
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
@@ -109,10 +109,7 @@ def test_gzipped_metrics_load_as_the_plain_file(tmp_path):
     """The run folders kept under benchmarks/ hold metrics.jsonl.gz; they load as the original."""
     path = synthetic_run(str(tmp_path / "plain"), num_seeds=2, chunks=5)
     packed = tmp_path / "packed"
-    packed.mkdir()
-    with open(os.path.join(path, "metrics.jsonl"), "rb") as f, \
-            gzip.open(packed / "metrics.jsonl.gz", "wb") as g:
-        g.write(f.read())
+    pack_metrics(path, str(packed))
     shutil.copy(os.path.join(path, "config.json"), packed / "config.json")
     want, got = plots.load_run(path), plots.load_run(str(packed))
     assert (got.label, got.task) == (want.label, want.task)

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import gzip
 import json
 import os
 import subprocess
@@ -19,6 +18,7 @@ from mjx_assembly.names import CHUNK_KEYS
 from mjx_assembly.train.checkpoint import Checkpointer
 from mjx_assembly.train.config import TrainConfig
 from mjx_assembly.train.trainer import make_train, seed_key
+from synthetic_runs import pack_metrics
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 # Small everything; kinematic backend unless a test says otherwise.
@@ -111,10 +111,7 @@ def test_stop_and_resume_matches_straight_run(tmp_path, jax_cache):
         last = json.loads(f.readlines()[-1])
     with open(os.path.join(split, "metrics.jsonl"), "a") as f:
         f.write(json.dumps({**last, "chunk": 3}) + "\n")
-    with open(os.path.join(split, "metrics.jsonl"), "rb") as f, \
-            gzip.open(os.path.join(split, "metrics.jsonl.gz"), "wb") as g:
-        g.write(f.read())
-    os.remove(os.path.join(split, "metrics.jsonl"))  # packed, as the shipped policies' metrics are
+    pack_metrics(split, split)  # as the shipped policies keep them
     proc = _run(["--out", split, "--resume", "--max-chunks", "4", "--no-progress", "--no-tensorboard"],
                 jax_cache)
     assert proc.returncode == 0, proc.stderr[-3000:]

@@ -14,7 +14,6 @@ import gzip
 import json
 import math
 import os
-import shutil
 from typing import IO, Any, Iterable
 
 from tqdm import tqdm
@@ -41,19 +40,6 @@ def open_metrics(path: str) -> IO[str]:
     return gzip.open(path, "rt") if path.endswith(".gz") else open(path)
 
 
-def unpack_metrics(run_dir: str) -> None:
-    """Where a run holds only ``metrics.jsonl.gz``, write it out as ``metrics.jsonl`` (and drop the
-    packed copy), so that a resumed run appends to its own record rather than starting a new one."""
-    plain, packed = (os.path.join(run_dir, n) for n in (METRICS_FILE, PACKED_METRICS_FILE))
-    if os.path.exists(plain) or not os.path.exists(packed):
-        return
-    tmp = f"{plain}.tmp{os.getpid()}"
-    with gzip.open(packed, "rb") as src, open(tmp, "wb") as dst:
-        shutil.copyfileobj(src, dst)
-    os.replace(tmp, plain)
-    os.remove(packed)
-
-
 def _mean(value: Any) -> float | None:
     """Mean over seeds of a row value, ignoring nulls (None when nothing is left)."""
     values = value if isinstance(value, list) else [value]
@@ -71,8 +57,7 @@ class MetricsWriter:
     def __init__(self, run_dir: str, tensorboard: bool = True, resume_from_chunk: int | None = None):
         self.path = os.path.join(run_dir, METRICS_FILE)
         if resume_from_chunk is not None:
-            unpack_metrics(run_dir)
-            self._truncate(resume_from_chunk)
+            self._truncate(run_dir, resume_from_chunk)
         self._file = open(self.path, "a")
         self._tb = None
         self.note = None
@@ -86,16 +71,21 @@ class MetricsWriter:
             else:
                 self._tb = SummaryWriter(os.path.join(run_dir, "tensorboard"))
 
-    def _truncate(self, last_chunk: int) -> None:
-        """Drop rows after the checkpoint a run resumes from, so that no chunk appears twice."""
-        if not os.path.exists(self.path):
+    def _truncate(self, run_dir: str, last_chunk: int) -> None:
+        """Drop rows after the checkpoint a run resumes from, so that no chunk appears twice. A
+        packed record (only ``metrics.jsonl.gz``, as the shipped policies keep it) is written out
+        plain, so that the resumed run appends to its own record rather than starting a second."""
+        source = metrics_file(run_dir)
+        if source is None:
             return
-        with open(self.path) as f:
+        with open_metrics(source) as f:
             # A last line without its newline is a row cut short by a kill: drop it with the rest.
             rows = [line for line in f if line.endswith("\n") and line.strip()
                     and json.loads(line)["chunk"] <= last_chunk]
         with open(self.path, "w") as f:
             f.writelines(rows)
+        if source != self.path:
+            os.remove(source)
 
     def write(self, row: dict) -> None:
         self._file.write(json.dumps(row) + "\n")
