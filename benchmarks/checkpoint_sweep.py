@@ -73,6 +73,9 @@ def main() -> None:
     if not steps:
         p.error(f"no saved step >= {args.from_step} in {args.run_dir}/checkpoints")
     steps = steps[::-1][::args.every][::-1]
+    if len(steps) < args.window:
+        p.error(f"--window {args.window} needs {args.window} saved steps, {len(steps)} from step "
+                f"{args.from_step} on: {steps}")
     runs = (load_run(args.run_dir, step) for step in steps)
     if args.window > 1:
         runs = averaged(list(runs), args.window)

@@ -250,14 +250,15 @@ case "$stage" in
     ;;
   ppo_rate)
     # Alone on the GPU, one after the other: two processes side by side would share its rate.
-    # --seconds 1: training stops at the first evaluation after one epoch (2 M env steps).
+    # Three epochs of 2 M env steps (--max-steps 6e6): brax times its first epoch with the compile
+    # inside, so the rate is the later epochs' training/sps, not the first's.
     for n in ${ENVS:-4096 16384}; do
       timeout ${RATE_TIMEOUT:-240} python benchmarks/brax_ppo.py --preset gpu_rl --backend mjx \
-        --task ${TASK:-square} --seconds 1 --num-envs $n --trials 0 --out "$OUT/ppo_rate_$n" \
+        --task ${TASK:-square} --seconds 1e9 --max-steps ${RATE_STEPS:-6e6} --num-envs $n --trials 0 --out "$OUT/ppo_rate_$n" \
         > "$OUT/ppo_rate_$n.log" 2>&1
       grep -h "brax_ppo:\|rror" "$OUT/ppo_rate_$n.log" | tail -n 4
       grep -h '"training/sps"' "$OUT/ppo_rate_$n/progress.jsonl" | python -c \
-        "import json,sys; [print('ppo $n envs: training/sps', round(json.loads(l)['training/sps'])) for l in sys.stdin]"
+        "import json,sys; r = [json.loads(l) for l in sys.stdin]; [print('ppo $n envs: epoch', i + 1, 'training/sps', round(x['training/sps']), 'at', x['wall_s'], 's') for i, x in enumerate(y for y in r if y['kind'] == 'eval')]"
       timeout ${RATE_TIMEOUT:-240} python benchmarks/env_throughput.py --preset gpu_rl --env-only \
         --envs $n --task ${TASK:-square} --steps 10 --json "$OUT/env_rate_$n.json" 2>&1 | tail -n 1
     done

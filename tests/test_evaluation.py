@@ -358,11 +358,11 @@ GPU_REWARD_ONLY = ("dmddpg_square_rl_gpu_mjx", "dmddpg_round_rl_gpu_mjx", "dmddp
                    "dmddpg_square_rl_gpu_mjx_s1", "dmddpg_square_rl_gpu_mjx_s2",
                    "dmddpg_round_rl_gpu_mjx_s2")
 """Learnt from reward alone on MJX contact physics on one H200 or H100 (``gpu_rl``, the hole pose
-drawn per episode; benchmarks/RESULTS.md, sessions 27, 28, 31, 33 and 34): square seeds 0-2 and
-round seed 0 trained by ``python train.py --task T --seed S`` (300,000 episodes; square seed 2 on
-an H100) and round seed 2 (trained 364 s), 256/256 of eval.py's MJX trials in each of experiments
-1-4 on this CPU and 32/32 in each on the toy; the round hole's seed 1 (trained 223 s) 256 / 244 /
-256 / 256 on MJX and 32 / 29 / 32 / 32 on the toy."""
+drawn per episode; benchmarks/RESULTS.md, sessions 27, 31, 33, 34 and 35): square seeds 0-2 and
+round seeds 0 and 2 trained by ``python train.py --task T --seed S`` (300,000 episodes; square seed
+2 and round seed 2 on an H100), 256/256 of eval.py's MJX trials in each of experiments 1-4 on this
+CPU and 32/32 in each on the toy; the round hole's seed 1 (trained 223 s) 256 / 244 / 256 / 256 on
+MJX and 32 / 29 / 32 / 32 on the toy."""
 
 TOY_MISSES = {("dmddpg_round_rl_gpu_mjx_s1", "2"): 2}
 """(folder, experiment): how many of the 16 toy trials that actor misses, as it did when shipped

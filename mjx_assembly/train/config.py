@@ -461,17 +461,17 @@ DEFAULT_CPU_EXPECTED = ("expected on the kinematic toy: 100% noise-free success 
 # missed it at chunks 40 and 50 (20 and 238 of 256 MJX trials) and held it at 60, 70, 80 and 88;
 # round seed 2's at 40, 45, 65 and 74; seed-2 runs stopped at 38-44 chunks failed it. 300,000
 # episodes (66-76 chunks) ends those runs inside what held. Run at that budget, the no-flag command
-# assembled 256/256 on MJX in each experiment for square seeds 0-2 and round seed 0; round seed 1
-# held the corner at chunks 50-60 (toy) and lost it again by its end (236 of 256 on MJX at chunk
-# 74). A checkpoint holds the whole learner state (1.25 GB with the 4 M replay), so the run saves
-# every 100 chunks and at its end (benchmarks/RESULTS.md, sessions 26-28, 31, 33 and 34).
+# assembled 256/256 on MJX in each experiment for square seeds 0-2 and round seeds 0 and 2; round
+# seed 1 held the corner at chunks 50-60 (toy) and lost it again by its end (236 of 256 on MJX at
+# chunk 74). A checkpoint holds the whole learner state (1.25 GB with the 4 M replay), so the run
+# saves every 100 chunks and at its end (benchmarks/RESULTS.md, sessions 26-28 and 31-35).
 DEFAULT_GPU_PRESET = "gpu_rl"
 DEFAULT_GPU_OVERRIDES: dict[str, Any] = {"total_episodes": 300_000, "checkpoint_every": 100}
-DEFAULT_GPU_EXPECTED = ("measured with this command on one H200 or H100 (square seeds 0-2, round "
-                        "seeds 0-1): >= 90% noise-free success after 88-132 s of training; on MJX, "
-                        "256 of eval.py's trials per experiment, >= 95% in each of experiments 1-4 "
-                        "for 4 of the 5 runs, round seed 1 92% in experiment 2 (collisions at its "
-                        "far edge)")
+DEFAULT_GPU_EXPECTED = ("measured with this command on one H200 or H100 (seeds 0-2 of each hole): "
+                        ">= 90% noise-free success after 88-207 s of training; on MJX, 256 of "
+                        "eval.py's trials per experiment, >= 95% in each of experiments 1-4 for 5 "
+                        "of the 6 runs, round seed 1 92% in experiment 2 (collisions at its far "
+                        "edge)")
 
 
 def preset(name: str, **settings: Any) -> TrainConfig:
