@@ -12,6 +12,7 @@ import shutil
 import numpy as np
 
 from mjx_assembly.names import REWARD_TERMS
+from mjx_assembly.train.logs import METRICS_FILE, PACKED_METRICS_FILE
 
 
 def synthetic_run(path: str, algo: str = "dmddpg", task: str = "square", num_seeds: int = 1,
@@ -56,7 +57,7 @@ def synthetic_run(path: str, algo: str = "dmddpg", task: str = "square", num_see
         for term in REWARD_TERMS:
             row[f"reward/{term}"] = progress * rng.uniform(0.5, 1.5) - (0.2 if term == "R_theta" else 0.0)
         rows.append(row)
-    with open(os.path.join(path, "metrics.jsonl"), "w") as f:
+    with open(os.path.join(path, METRICS_FILE), "w") as f:
         for row in rows:
             out = {}
             for k, v in row.items():
@@ -80,8 +81,8 @@ def pack_metrics(run_dir: str, dest: str) -> None:
     """Write ``run_dir/metrics.jsonl`` gzipped as ``dest/metrics.jsonl.gz``, the form the shipped
     policies keep; packed in place (``dest`` is ``run_dir``) the plain file goes."""
     os.makedirs(dest, exist_ok=True)
-    plain = os.path.join(run_dir, "metrics.jsonl")
-    with open(plain, "rb") as f, gzip.open(os.path.join(dest, "metrics.jsonl.gz"), "wb") as g:
+    plain = os.path.join(run_dir, METRICS_FILE)
+    with open(plain, "rb") as f, gzip.open(os.path.join(dest, PACKED_METRICS_FILE), "wb") as g:
         shutil.copyfileobj(f, g)
     if os.path.samefile(run_dir, dest):
         os.remove(plain)
