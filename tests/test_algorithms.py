@@ -7,12 +7,15 @@ import functools
 import jax
 import jax.numpy as jnp
 import numpy as np
+import optax
+import pytest
 
 from fake_env import FakeEnv
-from mjx_assembly.agents.algorithms import (agent_actions, agent_obs, joint_action, layout_for_env,
-                                            make_layout, make_model, soft_update)
+from mjx_assembly.agents.algorithms import (actor_learning_rate, agent_actions, agent_obs, joint_action,
+                                            layout_for_env, make_layout, make_model, soft_update)
 from mjx_assembly.agents.config import AgentConfig
 from mjx_assembly.agents.types import Batch
+from mjx_assembly.configs import ConfigError
 
 ENV = FakeEnv()
 
@@ -199,3 +202,35 @@ def test_critic_layer_norm_adds_norm_layers_only_to_critics():
     assert all(np.isfinite(np.asarray(v)).all() for v in jax.tree.leaves(metrics))
     assert not np.allclose(jax.tree.leaves(moved.global_critic.params)[0],
                            jax.tree.leaves(normed.global_critic.params)[0])
+
+
+def test_actor_learning_rate_decays_per_actor_update():
+    config = _config(actor_lr=1e-3, policy_delay=2, actor_lr_decay_begin=1000,
+                     actor_lr_decay_updates=2000, actor_lr_end_fraction=0.1)
+    lr = actor_learning_rate(config)
+    # The optimizer counts actor updates, one per policy_delay = 2 gradient updates.
+    np.testing.assert_allclose([lr(c) for c in (0, 500, 1000, 1500, 5000)],
+                               [1e-3, 1e-3, 0.55e-3, 1e-4, 1e-4], rtol=1e-5)
+    # Exactly the constant before the decay, so that a late decay changes nothing until it begins.
+    assert all(np.float32(lr(jnp.int32(c))) == np.float32(1e-3) for c in (0, 250, 500))
+    assert actor_learning_rate(_config(actor_lr=1e-3)) == 1e-3
+    for bad in (dict(actor_lr_end_fraction=0.0), dict(actor_lr_end_fraction=1.5),
+                dict(actor_lr_decay_updates=-1), dict(actor_lr_decay_begin=-1)):
+        with pytest.raises(ConfigError, match=next(iter(bad))):
+            _config(**bad)
+    # In the update itself: before the decay the same update bit for bit, past it a tenth as far.
+    decay = dict(actor_lr_decay_begin=200, actor_lr_decay_updates=10, actor_lr_end_fraction=0.1)
+    batch, key, step = _batch(jax.random.PRNGKey(1)), jax.random.PRNGKey(2), jnp.int32(2)
+
+    def actor_move(count, **kw):
+        _, model = _model("dmddpg", **kw)
+        nets = _nets("dmddpg", **kw)
+        at = optax.tree_utils.tree_set(nets.actor.opt_state, count=jnp.int32(count))
+        nets = nets._replace(actor=nets.actor._replace(opt_state=at))
+        moved, _ = jax.jit(model.update)(nets, batch, key, step)
+        return jax.tree.map(lambda a, b: np.asarray(a - b), moved.actor.params, nets.actor.params)
+
+    _tree_close(actor_move(100), actor_move(100, **decay), rtol=0, atol=0)
+    # (float32 parameters of ~0.1 resolve a 1e-5 move to ~1e-3 of itself)
+    _tree_close(jax.tree.map(lambda m: 0.1 * m, actor_move(1000)), actor_move(1000, **decay),
+                rtol=5e-3, atol=1e-10)

@@ -143,10 +143,31 @@ def soft_update(target: Params, online: Params, tau: float) -> Params:
     return jax.tree.map(lambda t, o: (1.0 - tau) * t + tau * o, target, online)
 
 
-def _optimizer(lr: float, max_grad_norm: float) -> optax.GradientTransformation:
+def _optimizer(lr: float | optax.Schedule, max_grad_norm: float) -> optax.GradientTransformation:
     if max_grad_norm > 0:
         return optax.chain(optax.clip_by_global_norm(max_grad_norm), optax.adam(lr))
     return optax.adam(lr)
+
+
+def actor_learning_rate(config: AgentConfig) -> float | optax.Schedule:
+    """``actor_lr``, or its linear decay as a function of the actor optimizer's own count. That
+    count advances once per actor update, i.e. every ``policy_delay`` gradient updates, so the
+    config's gradient-update counts are divided by it. A constant stays a float, so that the
+    optimizer state of a run without the decay keeps its structure (and its checkpoints). Before
+    the decay the rate is ``actor_lr`` times exactly 1, so a run with a late decay repeats the
+    constant-rate run's updates bit for bit until it begins (optax's linear schedule computes
+    (init − end)·1 + end, which float32 need not round back to init)."""
+    if config.actor_lr_decay_updates <= 0:
+        return config.actor_lr
+    begin = -(-config.actor_lr_decay_begin // config.policy_delay)
+    steps = max(1, -(-config.actor_lr_decay_updates // config.policy_delay))
+    drop = 1.0 - config.actor_lr_end_fraction
+
+    def schedule(count: jax.Array) -> jax.Array:
+        progress = jnp.clip((count - begin) / steps, 0.0, 1.0)
+        return config.actor_lr * (1.0 - drop * progress)
+
+    return schedule
 
 
 def make_model(config: AgentConfig, layout: AgentLayout, obs_size: int, action_size: int) -> Model:
@@ -157,7 +178,7 @@ def make_model(config: AgentConfig, layout: AgentLayout, obs_size: int, action_s
     n_critics = 2 if config.twin_critics else 1
     actor_net = Actor(action_size=act_dim, hidden_width=config.hidden_width)
     critic_net = Critic(hidden_width=config.hidden_width, layer_norm=config.critic_layer_norm)
-    actor_opt = _optimizer(config.actor_lr, config.max_grad_norm)
+    actor_opt = _optimizer(actor_learning_rate(config), config.max_grad_norm)
     critic_opt = _optimizer(config.critic_lr, config.max_grad_norm)
 
     # Parameter stacks: actors [A], global critics [C], local critics [C, A].

@@ -36,6 +36,18 @@ class AgentConfig:
     actor_lr: float = 1e-4
     """Adam learning rate of the actors α^π (Table 3)."""
 
+    actor_lr_decay_updates: int = 0
+    """Decay the actors' learning rate linearly to ``actor_lr_end_fraction`` of ``actor_lr`` over
+    this many gradient updates (critic updates, as ``bc_anneal_steps`` counts them), starting after
+    ``actor_lr_decay_begin``; 0 keeps it constant (paper). Not in the paper: a late, small step size
+    keeps an actor that has learnt a task from drifting off it while the critics keep moving."""
+
+    actor_lr_decay_begin: int = 0
+    """Gradient updates at the full ``actor_lr`` before the decay starts."""
+
+    actor_lr_end_fraction: float = 0.1
+    """The actors' learning rate after the decay, as a fraction of ``actor_lr`` (in (0, 1])."""
+
     critic_lr: float = 1e-3
     """Adam learning rate of all critics α^Q (Table 3)."""
 
@@ -101,8 +113,11 @@ class AgentConfig:
         check_positive(self, "actor_lr", "critic_lr")
         check_non_negative(self, "max_grad_norm", "target_noise", "target_noise_clip",
                            "local_critic_weight", "action_penalty", "saturation_penalty", "bc_weight")
-        if self.bc_anneal_steps < 0:
-            raise ConfigError(f"bc_anneal_steps must be an integer >= 0, got {self.bc_anneal_steps!r}")
+        for name in ("bc_anneal_steps", "actor_lr_decay_updates", "actor_lr_decay_begin"):
+            if getattr(self, name) < 0:
+                raise ConfigError(f"{name} must be an integer >= 0, got {getattr(self, name)!r}")
+        if not 0.0 < self.actor_lr_end_fraction <= 1.0:
+            raise ConfigError(f"actor_lr_end_fraction must lie in (0, 1], got {self.actor_lr_end_fraction}")
 
     def replace(self, **changes) -> "AgentConfig":
         return dataclasses.replace(self, **changes)
