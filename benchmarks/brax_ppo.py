@@ -261,16 +261,12 @@ def main(argv: list[str] | None = None) -> int:
         if wall >= args.seconds and latest:
             raise _Stop
 
-    def save_params() -> None:
-        with open(os.path.join(args.out, "params.pkl"), "wb") as f:
-            pickle.dump({"env_steps": latest["steps"],
-                         "params": jax.tree.map(np.asarray, latest["params"])}, f)
-
     def keep_params(steps: int, make_policy, params) -> None:
         latest.update(steps=int(steps), make_policy=make_policy, params=params)
-        # Saved at each evaluation as well as at the end: a run cut by its call's time limit
-        # still leaves its last evaluated policy for `--restore`.
-        save_params()
+        # Saved at each evaluation (brax calls this before each one, the last included): a run
+        # cut by its call's time limit still leaves its last evaluated policy for `--restore`.
+        with open(os.path.join(args.out, "params.pkl"), "wb") as f:
+            pickle.dump({"env_steps": int(steps), "params": jax.tree.map(np.asarray, params)}, f)
 
     if not args.restore:
         open(os.path.join(args.out, "progress.jsonl"), "w").close()
@@ -300,7 +296,6 @@ def main(argv: list[str] | None = None) -> int:
             stopped = "max_steps"
         except _Stop:
             stopped = "seconds"
-        save_params()
     train_s = time.time() - t_start
 
     policy = deterministic_policy(latest["make_policy"], latest["params"])

@@ -160,7 +160,7 @@ def actor_learning_rate(config: AgentConfig) -> float | optax.Schedule:
     if config.actor_lr_decay_updates <= 0:
         return config.actor_lr
     begin = -(-config.actor_lr_decay_begin // config.policy_delay)
-    steps = max(1, -(-config.actor_lr_decay_updates // config.policy_delay))
+    steps = -(-config.actor_lr_decay_updates // config.policy_delay)   # >= 1: the updates are > 0
     drop = 1.0 - config.actor_lr_end_fraction
 
     def schedule(count: jax.Array) -> jax.Array:
