@@ -263,8 +263,9 @@ def main(argv: list[str] | None = None) -> int:
 
     def keep_params(steps: int, make_policy, params) -> None:
         latest.update(steps=int(steps), make_policy=make_policy, params=params)
-        # Saved at each evaluation (brax calls this before each one, the last included): a run
-        # cut by its call's time limit still leaves its last evaluated policy for `--restore`.
+        # Saved at each evaluation: brax calls this just before each one, the last included, so a
+        # run cut by its call's time limit leaves the policy of the last evaluation begun (its
+        # result may not have been logged) for `--restore`; `env_steps` says which one it is.
         with open(os.path.join(args.out, "params.pkl"), "wb") as f:
             pickle.dump({"env_steps": int(steps), "params": jax.tree.map(np.asarray, params)}, f)
 

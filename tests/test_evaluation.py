@@ -358,15 +358,11 @@ GPU_REWARD_ONLY = ("dmddpg_square_rl_gpu_mjx", "dmddpg_round_rl_gpu_mjx", "dmddp
                    "dmddpg_square_rl_gpu_mjx_s1", "dmddpg_square_rl_gpu_mjx_s2",
                    "dmddpg_round_rl_gpu_mjx_s2")
 """Learnt from reward alone on MJX contact physics on one H200 or H100 (``gpu_rl``, the hole pose
-drawn per episode; benchmarks/RESULTS.md, sessions 27, 31, 33, 34 and 35): square seeds 0-2 and
-round seeds 0 and 2 trained by ``python train.py --task T --seed S`` (300,000 episodes; square seed
-2 and round seed 2 on an H100), 256/256 of eval.py's MJX trials in each of experiments 1-4 on this
-CPU and 32/32 in each on the toy; the round hole's seed 1 (trained 223 s) 256 / 244 / 256 / 256 on
-MJX and 32 / 29 / 32 / 32 on the toy."""
-
-TOY_MISSES = {("dmddpg_round_rl_gpu_mjx_s1", "2"): 2}
-"""(folder, experiment): how many of the 16 toy trials that actor misses, as it did when shipped
-(round seed 1 collides at the far edge of experiment 2's positions, y = 1.3 m, on MJX too)."""
+drawn per episode; benchmarks/RESULTS.md, sessions 31, 33-35 and 37): square seeds 0-2 and round
+seeds 0 and 2 trained by ``python train.py --task T --seed S`` (300,000 episodes; square seed 2 and
+round seed 2 on an H100), round seed 1 the same with the actors' learning rate decayed from chunk 50
+(``--actor-lr-decay-begin 39600 --actor-lr-decay-updates 8000``, H200): 256/256 of eval.py's MJX
+trials in each of experiments 1-4 on this CPU and 32/32 in each on the toy."""
 
 
 RANDOMIZED = (("dmddpg_square_randomized_3seeds", 1), ("dmddpg_square_gpu_randomized", 0),
@@ -391,8 +387,7 @@ def test_shipped_randomized_policy_generalizes(name, seed_index, backend, tmp_pa
     successes = {e: sum(r["outcome"] == "success" for r in rows if r["experiment"] == e)
                  for e in ("1", "2", "3", "4")}
     assert len(rows) == 4 * trials, rows
-    assert successes == {e: trials - (TOY_MISSES.get((name, e), 0) if backend == "kinematic" else 0)
-                         for e in successes}, rows
+    assert successes == {e: trials for e in successes}, rows
 
 
 @pytest.mark.parametrize("name", GPU_REWARD_ONLY)
