@@ -206,15 +206,22 @@ case "$stage" in
       --env ft_noise_force=1.0"
     search_flags="--search follow_wall=0.2 --search follow_depth=0.02 --search slow_bore_depth=0.002
       --search slow_bore_speed=0.0001 --search touch_speed=0.00005"
-    task_seed_jobs square 1
+    task_seed_jobs square 1; pids=()
     for j in "${jobs[@]}"; do
       split_job "$j"; run=runs/unc_${task}_s$s
       XLA_PYTHON_CLIENT_MEM_FRACTION=$frac timeout $(( ${LEARN_SECONDS:-240} + 200 )) python train.py \
         --preset gpu_rl --backend mjx --task $task --seed $s --out $run --overwrite --no-progress \
-        --max-seconds ${LEARN_SECONDS:-240} --checkpoint-every 100000 $learn_flags ${EXTRA:-} \
-        > "$OUT/unc_${task}_s$s.log" 2>&1 &
+        --max-seconds ${LEARN_SECONDS:-240} --checkpoint-every 100000 --snapshot-every ${SNAPSHOT_EVERY:-10} \
+        $learn_flags ${EXTRA:-} > "$OUT/unc_${task}_s$s.log" 2>&1 &
+      pids+=($!)
     done
-    wait
+    # A call cut before the stage copies the run out (an H100 compiles this chunk in ~150 s)
+    # still brings back the metrics and the snapshot actors so far.
+    ( while sleep 15; do for j in "${jobs[@]}"; do split_job "$j"
+        return_run runs/unc_${task}_s$s "$OUT/runs/unc_${task}_s$s" snapshots 2>/dev/null; done; done ) &
+    mirror=$!
+    wait "${pids[@]}"
+    kill $mirror
     mkdir -p "$OUT/runs"
     for j in "${jobs[@]}"; do
       split_job "$j"; run=runs/unc_${task}_s$s; d=$OUT/runs/unc_${task}_s$s

@@ -68,7 +68,7 @@ def test_layouts_partition_state_and_actions():
 
 
 def test_uneven_agent_observations_are_zero_padded():
-    layout = make_layout(True, 5, (np.array([0, 1]), np.array([2, 3, 4])), ((0, 1, 2), (3, 4, 5)))
+    layout = make_layout(True, (np.array([0, 1]), np.array([2, 3, 4])), ((0, 1, 2), (3, 4, 5)))
     o = agent_obs(layout, jnp.arange(1.0, 6.0))
     np.testing.assert_array_equal(o, [[1, 2, 0], [3, 4, 5]])
 

@@ -20,6 +20,7 @@ import shutil
 import signal
 import subprocess
 import sys
+import textwrap
 import time
 
 import jax
@@ -463,9 +464,12 @@ def test_second_writer_refused_and_sigterm_saves_and_exits_0(base, jax_cache, tm
     assert [r["chunk"] for r in _rows(run)] == list(range(1, chunks[-1] + 2))
 
 
-def test_second_sigterm_exits_at_once(jax_cache, tmp_path):
+def test_a_repeated_sigterm_is_one_request_and_a_later_one_exits_at_once(jax_cache, tmp_path):
+    """GNU timeout signals the process and then its group, and both can arrive: a second SIGTERM
+    right after the first still ends the run after its chunk with a checkpoint, exit 0. One sent
+    after ``repeat_window`` exits at once."""
     run = str(tmp_path / "run")
-    proc = _start(TINY + ["--out", run], jax_cache, str(tmp_path / "p"))
+    proc = _start(TINY + ["--out", run, "--checkpoint-every", "100000"], jax_cache, str(tmp_path / "p"))
     try:
         _wait_rows(run, 2, proc)
         proc.send_signal(signal.SIGTERM)
@@ -476,12 +480,29 @@ def test_second_sigterm_exits_at_once(jax_cache, tmp_path):
             assert time.time() < end and proc.poll() is None, _logs(proc)
             time.sleep(0.001)
         proc.send_signal(signal.SIGTERM)
-        assert proc.wait(timeout=30) == TermSignal.EXIT_AT_ONCE, _logs(proc)
+        assert proc.wait(timeout=60) == 0, _logs(proc)
     finally:
         if proc.poll() is None:
             proc.kill()
-    _, stderr = _logs(proc)
-    assert len(_lines(stderr, "second SIGTERM: exiting now")) == 1, stderr
+    stdout, stderr = _logs(proc)
+    assert "stopped by SIGTERM" in stdout and "exiting now" not in stderr, (stdout, stderr)
+    assert _steps(run) == [len(_rows(run))]
+
+    probe = textwrap.dedent("""
+        import os, signal, time
+        from mjx_assembly.train.rundir import TermSignal
+        term = TermSignal("probe", repeat_window=0.2).install()
+        os.kill(os.getpid(), signal.SIGTERM)
+        while not term.requested:
+            time.sleep(0.01)
+        time.sleep(0.4)
+        os.kill(os.getpid(), signal.SIGTERM)
+        time.sleep(10)
+        print("still running")
+    """)
+    out = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, timeout=60, cwd=ROOT)
+    assert out.returncode == TermSignal.EXIT_AT_ONCE, (out.stdout, out.stderr)
+    assert len(_lines(out.stderr, "second SIGTERM: exiting now")) == 1, out.stderr
 
 
 def test_kill_9_at_random_points_of_the_saves(base, jax_cache, tmp_path):

@@ -16,6 +16,7 @@ import numpy as np
 import pytest
 
 from mjx_assembly import ConfigError, EnvConfig, make_env
+from mjx_assembly.agents.algorithms import layout_for_env
 from mjx_assembly.commands import eval as eval_command
 from mjx_assembly.env import compliance, kinematics, scene, uncertainty
 from mjx_assembly.env.expert import make_expert
@@ -200,6 +201,50 @@ def test_the_wrench_in_the_observation_with_noise_and_history():
     np.testing.assert_allclose(std[:3], 1.0, rtol=0.35)
     np.testing.assert_allclose(std[3:], 0.01, rtol=0.35)
     assert float(state.metrics["force_rate"]) == 0.0  # the collision test reads the clean wrench
+
+
+def test_the_privileged_pose_is_the_critics_alone_and_measured_from_the_physical_hole():
+    """``obs_privileged_pose``: the tip against the hole it really meets, in S for the global
+    critic and in no actor's input; its numbers against a numpy frame change of the tip pose."""
+    env = make_env(task="square", backend="kinematic", obs_relative_pose=True, obs_privileged_pose=True,
+                   hole_lateral_error=0.001, hole_tilt_error=math.radians(1.0))
+    plain = make_env(task="square", backend="kinematic", obs_relative_pose=True)
+    assert env.obs_size == plain.obs_size + 12
+    privileged = set(np.concatenate([env.obs_layout[k] for k in env.obs_layout if k.startswith("privileged_")]))
+    assert len(privileged) == 12
+    rest = set(range(env.obs_size)) - privileged
+    for algo in ("dmddpg", "maddpg", "ddpg"):
+        layout = layout_for_env(algo, env)
+        seen = {int(i) for ix, m in zip(layout.obs_indices, layout.obs_mask) for i in ix[m > 0]}
+        assert seen == rest, algo
+    keys = jax.random.split(jax.random.PRNGKey(3), 8)
+    state = jax.jit(jax.vmap(env.reset))(keys)
+    step = jax.jit(jax.vmap(env.step))
+    for _ in range(3):
+        state = step(state, 0.3 * jax.random.uniform(jax.random.PRNGKey(4), (8, 6), minval=-1.0))
+    obs, info = np.asarray(state.obs, np.float64), jax.device_get(state.info)
+    tip_pos, tip_rot = jax.vmap(kinematics.tip_pose)(jax.vmap(env.joint_angles)(state))
+    for i in range(8):
+        hole_rot = np.asarray(info["hole_rot"][i], np.float64)
+        rel = hole_rot.T @ (np.asarray(tip_pos[i], np.float64) - info["hole_pos"][i])
+        np.testing.assert_allclose(obs[i, env.obs_layout["privileged_tip_in_hole"]], rel, atol=2e-6)
+        np.testing.assert_allclose(obs[i, env.obs_layout["privileged_tip_in_hole_fine"]],
+                                   np.tanh(rel / env.config.obs_fine_position), atol=2e-4)
+        # The rotation error's size is the angle between tip and physical hole.
+        cos = np.clip(0.5 * (np.trace(hole_rot.T @ np.asarray(tip_rot[i], np.float64)) - 1.0), -1.0, 1.0)
+        np.testing.assert_allclose(np.linalg.norm(obs[i, env.obs_layout["privileged_rotation_error"]]),
+                                   np.arccos(cos), atol=1e-4)
+        # The actors' entries stay the observed hole's, 1 mm and 1 degree from the physical one.
+        obs_rot = np.asarray(info["obs_hole_rot"][i], np.float64)
+        seen = obs_rot.T @ (np.asarray(tip_pos[i], np.float64) - info["obs_hole_pos"][i])
+        np.testing.assert_allclose(obs[i, env.obs_layout["tip_in_hole"]], seen, atol=2e-6)
+        np.testing.assert_allclose(np.linalg.norm(info["obs_hole_pos"][i] - info["hole_pos"][i]), 0.001, rtol=1e-3)
+        assert np.linalg.norm(seen - rel) > 0.001
+    # Without a pose error the privileged entries repeat the observed ones.
+    exact = make_env(task="square", backend="kinematic", obs_relative_pose=True, obs_privileged_pose=True)
+    obs = np.asarray(jax.jit(exact.reset)(jax.random.PRNGKey(0)).obs)
+    for name in ("tip_in_hole", "tip_in_hole_fine", "rotation_error", "rotation_error_fine"):
+        np.testing.assert_allclose(obs[exact.obs_layout[f"privileged_{name}"]], obs[exact.obs_layout[name]])
 
 
 @pytest.mark.parametrize("task", ["square", "round"])

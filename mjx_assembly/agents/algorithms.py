@@ -70,13 +70,15 @@ ALGORITHMS: dict[str, AlgorithmSpec] = {
 }
 
 
-def make_layout(multi_agent: bool, obs_size: int, agent_obs_indices, agent_action_indices) -> AgentLayout:
-    """Agent layout from the env's partition (multi-agent) or one agent seeing all of S."""
+def make_layout(multi_agent: bool, agent_obs_indices, agent_action_indices) -> AgentLayout:
+    """Agent layout from the env's partition (multi-agent) or one agent seeing every entry of S
+    that an agent observes."""
     if multi_agent:
         obs_sets = [np.asarray(ix, np.int32) for ix in agent_obs_indices]
         act_sets = [np.asarray(ix, np.int32) for ix in agent_action_indices]
     else:
-        obs_sets = [np.arange(obs_size, dtype=np.int32)]
+        # The union, not all of S: entries no agent observes are the global critic's alone.
+        obs_sets = [np.unique(np.concatenate([np.asarray(ix, np.int32) for ix in agent_obs_indices]))]
         act_sets = [np.concatenate([np.asarray(ix, np.int32) for ix in agent_action_indices])]
     width = max(len(ix) for ix in obs_sets)
     obs_indices = np.zeros((len(obs_sets), width), np.int32)
@@ -90,7 +92,7 @@ def make_layout(multi_agent: bool, obs_size: int, agent_obs_indices, agent_actio
 
 
 def layout_for_env(algo: str, env) -> AgentLayout:
-    return make_layout(ALGORITHMS[algo].multi_agent, env.obs_size, env.agent_obs_indices,
+    return make_layout(ALGORITHMS[algo].multi_agent, env.agent_obs_indices,
                        env.agent_action_indices)
 
 

@@ -38,6 +38,9 @@ from mjx_assembly.names import REWARD_PARTS, REWARD_TERMS
 # changed the raw F/T moment by up to 5 N·m/s.
 _RAMP_FRACTION = 1.0
 
+# Owner of an S entry that no agent observes, only the global critic (``obs_privileged_pose``).
+_CRITIC_ONLY = -2
+
 AGENT_ACTION_INDICES = ((0, 1, 2), (3, 4, 5))
 
 
@@ -191,31 +194,41 @@ class AssemblyEnv:
             fields.append(("wrench_rate", 6, -1))
         if self.config.obs_wrench_history:
             fields.append(("wrench_history", 6 * self.config.obs_wrench_history, -1))
+        if self.config.obs_privileged_pose:
+            fields += [(f"privileged_{name}", 3, _CRITIC_ONLY) for name in
+                       ("tip_in_hole", "tip_in_hole_fine", "rotation_error", "rotation_error_fine")]
         layout, agents, start = {}, ([], []), 0
         for name, size, owner in fields:
             idx = np.arange(start, start + size)
             layout[name] = idx
-            for agent in (0, 1) if owner == -1 else (owner,):
+            for agent in (0, 1) if owner == -1 else () if owner == _CRITIC_ONLY else (owner,):
                 agents[agent].extend(idx.tolist())
             start += size
         self.obs_layout = layout
         self.obs_size = start
         self.agent_obs_indices = tuple(np.array(a, dtype=np.int32) for a in agents)
 
+    def _relative_pose(self, tip_rot: jax.Array, hole_rot: jax.Array,
+                       geo: rewards.Geometry) -> list[jax.Array]:
+        """The ``obs_relative_pose`` entries of the tip against the hole of ``hole_rot`` / ``geo``."""
+        # The task is decided at 0.4 mm and 1°, far below the metre and radian scale of the
+        # other inputs: the *_fine copies saturate at a few mm / degrees to resolve them.
+        rot_err = hole_rot.T @ kinematics.rotation_error_vector(tip_rot, hole_rot)
+        return [geo.tip_in_hole, jnp.tanh(geo.tip_in_hole / self.config.obs_fine_position),
+                rot_err, jnp.tanh(rot_err / self.config.obs_fine_angle)]
+
     def _observe(self, qpos: jax.Array, hole_pos: jax.Array, hole_rot: jax.Array,
                  tip_pos: jax.Array, tip_rot: jax.Array, geo: rewards.Geometry,
-                 readings: jax.Array | None = None) -> jax.Array:
+                 readings: jax.Array | None = None,
+                 physical: tuple[jax.Array, rewards.Geometry] | None = None) -> jax.Array:
         """S of the observed hole pose (``hole_pos``, ``hole_rot``, ``geo`` measured from it);
-        ``readings`` the sensor's rows (``info['ft_readings']``) when the wrench is observed."""
+        ``readings`` the sensor's rows (``info['ft_readings']``) when the wrench is observed;
+        ``physical`` the physical hole's (rotation, geometry) for ``obs_privileged_pose``."""
         parts = [hole_pos, tip_pos, geo.depth[None], geo.quat_hole, geo.quat_tip]
         if self.config.obs_joint_angles:
             parts.append(qpos)
         if self.config.obs_relative_pose:
-            # The task is decided at 0.4 mm and 1°, far below the metre and radian scale of the
-            # other inputs: the *_fine copies saturate at a few mm / degrees to resolve them.
-            rot_err = hole_rot.T @ kinematics.rotation_error_vector(tip_rot, hole_rot)
-            parts += [geo.tip_in_hole, jnp.tanh(geo.tip_in_hole / self.config.obs_fine_position),
-                      rot_err, jnp.tanh(rot_err / self.config.obs_fine_angle)]
+            parts += self._relative_pose(tip_rot, hole_rot, geo)
         c = self.config
         if c.obs_wrench or c.obs_wrench_rate or c.obs_wrench_history:
             scaled = readings / jnp.asarray(uncertainty.reading_scale(c))
@@ -225,6 +238,8 @@ class AssemblyEnv:
                 parts.append(scaled[0] - scaled[1])  # = rate / limit: scale is limit·ΔT
             if c.obs_wrench_history:
                 parts.append(scaled[1:1 + c.obs_wrench_history].reshape(-1))
+        if c.obs_privileged_pose:
+            parts += self._relative_pose(tip_rot, *physical)
         return jnp.concatenate(parts).astype(jnp.float32)
 
     # ------------------------------------------------------------------ reset
@@ -325,7 +340,8 @@ class AssemblyEnv:
             # No earlier reading exists: the history starts as the first one, a rate of zero.
             readings = jnp.tile(first[None], (uncertainty.readings_depth(c), 1))
             extra["ft_readings"] = readings
-        obs = self._observe(qpos, obs_hole_pos, obs_hole_rot, tip_pos, tip_rot, geo_obs, readings)
+        obs = self._observe(qpos, obs_hole_pos, obs_hole_rot, tip_pos, tip_rot, geo_obs, readings,
+                            physical=(hole_rot, geo))
         zero = jnp.zeros((), jnp.float32)
         info = {
             "rng": key,
@@ -631,7 +647,8 @@ class AssemblyEnv:
             readings = jnp.concatenate([reading[None], state.info["ft_readings"][:-1]])
         geo_obs = (rewards.geometry(tip_pos, tip_rot, ctl_pos, ctl_rot, c) if c.pose_uncertain
                    else geo)
-        next_obs = self._observe(qpos_safe, ctl_pos, ctl_rot, tip_pos, tip_rot, geo_obs, readings)
+        next_obs = self._observe(qpos_safe, ctl_pos, ctl_rot, tip_pos, tip_rot, geo_obs, readings,
+                                 physical=(hole_rot, geo))
         episode_return = state.info["episode_return"] + reward
 
         rate = jnp.abs(ft_safe - state.info["prev_ft"]) / c.control_dt

@@ -369,6 +369,15 @@ class EnvConfig:
     obs_wrench_history: int = 0
     """Append this many earlier readings (most recent first, scaled as ``obs_wrench``)."""
 
+    obs_privileged_pose: bool = False
+    """Append to S, for the global critic only, the tip's pose in the *physical* hole's frame: the
+    four ``obs_relative_pose`` entries (position, rotation error and their fine copies, 12 numbers)
+    measured from the hole the shaft really meets. No agent's o_i holds them (DDPG's one actor
+    reads the union of the agents' entries), so the actors act on the observed pose and the wrench
+    alone while the critic that trains them sees where the hole is: an asymmetric actor-critic
+    (Pinto et al. 2018), for a hole pose error the actors can only find by searching. Without a
+    pose error they equal the observed entries. A deployment passes anything there (zeros)."""
+
     # --- compliance and hole geometry (not in the paper; off by default) ---
     admittance: bool = False
     """MJX only: an admittance loop around the position servos, at every physics step: the servo

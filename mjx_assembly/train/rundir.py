@@ -14,6 +14,7 @@ import os
 import shutil
 import signal
 import threading
+import time
 
 from mjx_assembly.train.logs import METRICS_FILE, PACKED_METRICS_FILE
 
@@ -128,13 +129,20 @@ class TermSignal:
     Python handler alone: that handler runs only when the main thread returns to the interpreter,
     which it does not do while it waits for a chunk on the device, so a second SIGTERM would wait
     for the chunk as well.
+
+    A second SIGTERM within ``repeat_window`` seconds of the first is the same request: GNU
+    ``timeout`` signals the process and then its whole process group, and in a process with
+    many threads the kernel can deliver both (1 of 5 trials of ``timeout 2`` on a busy
+    multi-threaded process), which would end the run without its last checkpoint.
     """
 
     EXIT_AT_ONCE = 128 + signal.SIGTERM  # what a process killed by SIGTERM reports
 
-    def __init__(self, prog: str):
+    def __init__(self, prog: str, repeat_window: float = 1.0):
         self.prog = prog
+        self.repeat_window = repeat_window
         self._event = threading.Event()
+        self._first = 0.0
         self._installed = False
 
     @property
@@ -180,8 +188,11 @@ class TermSignal:
                 if signum != signal.SIGTERM:
                     continue
                 if self._event.is_set():
+                    if time.monotonic() - self._first < self.repeat_window:
+                        continue
                     self._say("second SIGTERM: exiting now, without a checkpoint of this chunk")
                     os._exit(self.EXIT_AT_ONCE)
+                self._first = time.monotonic()
                 self._event.set()
                 self._say("SIGTERM: stopping after this chunk with a checkpoint "
                           "(continue with --resume; a second SIGTERM exits at once)")
