@@ -23,6 +23,7 @@ from mjx_assembly.eval.config import eval_env_config
 from mjx_assembly.eval.policies import load_run
 from mjx_assembly.eval.robustness import with_pose_error
 from mjx_assembly.eval.rollout import rollout
+from mjx_assembly.names import OUTCOMES
 
 
 def main() -> None:
@@ -49,8 +50,7 @@ def main() -> None:
     # Height along the world vertical: the physical hole is tilted by at most the pose error.
     height = np.asarray(tip_pos)[..., 2] - hole[:, None, 2]
     for i in range(args.trials):
-        outcome = next((o for o in ("success", "collision", "out_of_workspace", "nan", "timeout")
-                        if rec[o][i]), "?")
+        outcome = next((o for o in OUTCOMES if rec[o][i]), "?")
         n = int(rec["length"][i])
         print(f"trial {i}: {outcome} after {n} steps, return {rec['return'][i]:.1f} "
               f"(shaping {rec['sum/reward/shaping'][i]:.1f})")

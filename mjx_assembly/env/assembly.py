@@ -41,6 +41,9 @@ _RAMP_FRACTION = 1.0
 # Owner of an S entry that no agent observes, only the global critic (``obs_privileged_pose``).
 _CRITIC_ONLY = -2
 
+# The entries of ``AssemblyEnv._relative_pose``, in its order, 3 numbers each.
+_RELATIVE_POSE_FIELDS = ("tip_in_hole", "tip_in_hole_fine", "rotation_error", "rotation_error_fine")
+
 AGENT_ACTION_INDICES = ((0, 1, 2), (3, 4, 5))
 
 
@@ -186,8 +189,7 @@ class AssemblyEnv:
             fields.append(("joint_angles", 6, -1))  # shared by both agents
         if self.config.obs_relative_pose:
             pos, rot = (-1, -1) if self.config.obs_shared_relative_pose else (0, 1)
-            fields += [("tip_in_hole", 3, pos), ("tip_in_hole_fine", 3, pos),
-                       ("rotation_error", 3, rot), ("rotation_error_fine", 3, rot)]
+            fields += [(name, 3, owner) for name, owner in zip(_RELATIVE_POSE_FIELDS, (pos, pos, rot, rot))]
         if self.config.obs_wrench:
             fields.append(("wrench", 6, -1))
         if self.config.obs_wrench_rate:
@@ -195,8 +197,7 @@ class AssemblyEnv:
         if self.config.obs_wrench_history:
             fields.append(("wrench_history", 6 * self.config.obs_wrench_history, -1))
         if self.config.obs_privileged_pose:
-            fields += [(f"privileged_{name}", 3, _CRITIC_ONLY) for name in
-                       ("tip_in_hole", "tip_in_hole_fine", "rotation_error", "rotation_error_fine")]
+            fields += [(f"privileged_{name}", 3, _CRITIC_ONLY) for name in _RELATIVE_POSE_FIELDS]
         layout, agents, start = {}, ([], []), 0
         for name, size, owner in fields:
             idx = np.arange(start, start + size)
