@@ -227,7 +227,7 @@ def main(argv: list[str] | None = None) -> int:
     env_config = config.env
     env = make_env(env_config)
     # brax's periodic evaluation: the paper's start pose (no curriculum) on the training hole poses.
-    eval_env = make_env(env_config.replace(start_curriculum=False))
+    eval_env = make_env(env_config.without_curriculum())
     layers = lambda text: tuple(int(x) for x in text.split(","))
     network_factory = functools.partial(ppo_networks.make_ppo_networks,
                                         policy_hidden_layer_sizes=layers(args.policy_layers),

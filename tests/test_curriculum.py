@@ -17,7 +17,7 @@ from mjx_assembly.env import kinematics, rewards
 from mjx_assembly.env.config import EnvConfig
 from mjx_assembly.eval.config import eval_env_config
 from mjx_assembly.train.config import preset
-from mjx_assembly.train.trainer import make_train
+from mjx_assembly.train.trainer import make_train, next_difficulty
 from test_kinematics import _mdh_chain
 from test_uncertainty import ALIGNED_20MM
 
@@ -138,9 +138,12 @@ def test_curriculum_config_errors():
 def test_trainer_moves_the_difficulty_and_stores_no_expert_label():
     """One tiny chunk: the replay has no expert field, greedy envs start at the paper pose, and the
     difficulty follows the chunk's curriculum success rate by the promote / demote rule."""
+    base = preset("cpu_rl")
+    # With the pose error grown by the curriculum, which adds one metric and changes nothing else.
     config = preset("cpu_rl", num_envs=8, hidden_width=16, batch_size=16, updates_per_step=1,
                     steps_per_chunk=4, warmup_steps=8, replay_capacity=200, greedy_fraction=0.25,
-                    curriculum_min_episodes=1, curriculum_promote=0.0, curriculum_demote=0.0)
+                    curriculum_min_episodes=1, curriculum_promote=0.0, curriculum_demote=0.0,
+                    env=base.env.replace(hole_lateral_error=0.001, curriculum_pose_error=0.5))
     env = make_env(config.env)
     init, run_chunk = make_train(config, env)
     state = jax.jit(init)(jax.random.PRNGKey(0))
@@ -152,6 +155,66 @@ def test_trainer_moves_the_difficulty_and_stores_no_expert_label():
     expected = config.curriculum_step if finished >= 1 else 0.0
     np.testing.assert_allclose(float(metrics["curriculum_difficulty"]), expected, atol=1e-6)
     np.testing.assert_allclose(np.asarray(state.env_state.info["difficulty"]), expected, atol=1e-6)
+    np.testing.assert_allclose(float(metrics["curriculum_pose_error_scale"]), expected / 0.5, atol=1e-6)
+
+
+def test_pose_error_curriculum_grows_the_error_of_curriculum_starts_only():
+    """``curriculum_pose_error``: a curriculum start draws d / value of each error magnitude, a paper
+    start and a noise-free env (paper_prob 1) the whole; the magnitudes kept for the next episode
+    stay whole; curriculum starts are placed on the physical hole's axis."""
+    env_e = make_env(task="square", **CURRICULUM_ENV, hole_lateral_error=0.002,
+                     hole_tilt_error=math.radians(1.0), curriculum_pose_error=0.5)
+    one = jax.jit(jax.vmap(lambda key, d, p: env_e.reset_with_hole(
+        *env_e.reset_inputs(key), difficulty=d, paper_prob=p), in_axes=(0, None, None)))
+    keys = jax.random.split(jax.random.PRNGKey(5), 256)
+    for d, p, curriculum_share in ((0.0, 0.3, 0.0), (0.25, 0.3, 0.5), (0.4, 0.3, 0.8), (0.7, 0.3, 1.0),
+                                   (0.25, 1.0, 1.0)):
+        info = jax.device_get(one(keys, jnp.float32(d), jnp.float32(p)).info)
+        lateral = np.linalg.norm(info["hole_error"][:, :2], axis=1)
+        tilt = np.linalg.norm(info["hole_error"][:, 3:5], axis=1)
+        paper = info["paper_start"] > 0
+        share = np.where(paper, 1.0, curriculum_share)   # 'fixed': exactly that share of each size
+        np.testing.assert_allclose(lateral, 0.002 * share, atol=1e-7)
+        np.testing.assert_allclose(tilt, math.radians(1.0) * share, atol=1e-7)
+        np.testing.assert_allclose(info["pose_error"][:, 0], 0.002)
+        if p < 1:
+            assert 0.15 < paper.mean() < 0.45 and (~paper).any()
+    # Starts of level 0.25 or less lie in the bore, on the physical axis.
+    s = one(keys, jnp.float32(0.25), jnp.float32(0.0))
+    tip, _ = jax.vmap(kinematics.tip_pose)(s.data.qpos)
+    local = np.einsum("nji,nj->ni", np.asarray(s.info["hole_rot"]), np.asarray(tip - s.info["hole_pos"]))
+    on_axis = np.asarray(s.info["start_level"]) <= 0.25
+    assert on_axis.sum() > 100
+    np.testing.assert_allclose(local[on_axis, :2], 0.0, atol=2e-4)
+    # With the error grown last (from difficulty 1 to 2): none until the starts reach the paper's
+    # pose, then half at 1.5; the trainer's difficulty goes up to 2.
+    env_l = make_env(env_e.config.replace(curriculum_pose_error=2.0, curriculum_pose_error_from=1.0))
+    last = jax.jit(jax.vmap(lambda key, d: env_l.reset_with_hole(
+        *env_l.reset_inputs(key), difficulty=d, paper_prob=jnp.float32(0.3)), in_axes=(0, None)))
+    for d, curriculum_share in ((0.7, 0.0), (1.5, 0.5), (2.0, 1.0)):
+        info = jax.device_get(last(keys, jnp.float32(d)).info)
+        paper = info["paper_start"] > 0
+        np.testing.assert_allclose(np.linalg.norm(info["hole_error"][:, :2], axis=1),
+                                   0.002 * np.where(paper, 1.0, curriculum_share), atol=1e-7)
+    assert env_l.config.curriculum_top_difficulty == 2.0 and env_e.config.curriculum_top_difficulty == 1.0
+    train_l = preset("cpu_rl", env=preset("cpu_rl").env.replace(
+        hole_lateral_error=0.002, curriculum_pose_error=2.0, curriculum_pose_error_from=1.0))
+    up = lambda d: float(next_difficulty(jnp.float32(d), jnp.float32(100), jnp.float32(100), train_l))
+    assert up(1.0) == pytest.approx(1.0 + train_l.curriculum_step) and up(2.0) == 2.0
+    # Evaluation starts at the paper's pose with the full error.
+    for experiment in (1, 2):
+        evaluated = eval_env_config(env_e.config, experiment, paper_conditions=False)
+        assert not evaluated.start_curriculum and evaluated.curriculum_pose_error == 0
+        assert evaluated.hole_lateral_error == 0.002
+    with pytest.raises(ConfigError, match="curriculum_pose_error"):
+        EnvConfig(start_curriculum=True, curriculum_pose_error=0.5)   # no error to grow
+    with pytest.raises(ConfigError, match="curriculum_pose_error"):
+        EnvConfig(hole_lateral_error=0.001, curriculum_pose_error=0.5)   # no curriculum
+    with pytest.raises(ConfigError, match="curriculum_pose_error"):
+        EnvConfig(start_curriculum=True, hole_lateral_error=0.001, curriculum_pose_error=2.5)
+    with pytest.raises(ConfigError, match="curriculum_pose_error_from"):
+        EnvConfig(start_curriculum=True, hole_lateral_error=0.001, curriculum_pose_error=1.0,
+                  curriculum_pose_error_from=1.0)
 
 
 def test_make_env_builds_the_env_its_config_names():

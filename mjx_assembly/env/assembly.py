@@ -298,12 +298,23 @@ class AssemblyEnv:
         if c.round_yaw_invariant and c.task == "round":
             hole_quat = kinematics.swing_quaternion(hole_quat)
         obs_hole_rot = hole_rot = kinematics.quaternion_to_rotation(hole_quat)
+        if c.start_curriculum:
+            difficulty = jnp.zeros((), jnp.float32) if difficulty is None else difficulty
+            paper_prob = (jnp.asarray(c.curriculum_paper_prob, jnp.float32) if paper_prob is None
+                          else paper_prob)
+        # The error's size depends on whether this is a paper start, so that draw comes first here.
+        paper_first = (jax.random.uniform(jax.random.fold_in(k_start, 5)) < paper_prob
+                       if c.curriculum_pose_error > 0 else None)
         extra = {}
         if c.pose_uncertain:
             magnitudes = (jnp.asarray(uncertainty.pose_error_magnitudes(c)) if pose_error is None
                           else jnp.asarray(pose_error, jnp.float32))
+            drawn = magnitudes
+            if paper_first is not None:
+                grown = uncertainty.curriculum_error_scale(difficulty, c)
+                drawn = magnitudes * jnp.where(paper_first | (paper_prob >= 1.0), 1.0, grown)
             # fold_in, not another split: the key stream of everything else stays as it was.
-            error = uncertainty.draw_pose_error(jax.random.fold_in(k_start, 2), magnitudes,
+            error = uncertainty.draw_pose_error(jax.random.fold_in(k_start, 2), drawn,
                                                 c.pose_error_distribution)
             hole_pos, hole_quat = uncertainty.physical_hole(obs_hole_pos, hole_quat, error)
             hole_rot = kinematics.quaternion_to_rotation(hole_quat)
@@ -319,12 +330,10 @@ class AssemblyEnv:
             qpos = jnp.clip(qpos + noise, self.joint_range[:, 0], self.joint_range[:, 1])
         curriculum = {}
         if c.start_curriculum:
-            difficulty = jnp.zeros((), jnp.float32) if difficulty is None else difficulty
-            paper_prob = (jnp.asarray(c.curriculum_paper_prob, jnp.float32) if paper_prob is None
-                          else paper_prob)
             # fold_in, not another split: without the curriculum the key stream stays as it was.
             qpos, paper, level = self._curriculum_start(jax.random.fold_in(k_start, 1), qpos,
-                                                        hole_pos, hole_rot, difficulty, paper_prob)
+                                                        hole_pos, hole_rot, difficulty, paper_prob,
+                                                        paper_first)
             curriculum = {"difficulty": jnp.asarray(difficulty, jnp.float32),
                           "paper_prob": jnp.asarray(paper_prob, jnp.float32),
                           "paper_start": paper.astype(jnp.float32),
@@ -364,10 +373,12 @@ class AssemblyEnv:
                      info=info)
 
     def _curriculum_start(self, key: jax.Array, q_paper: jax.Array, hole_pos: jax.Array,
-                          hole_rot: jax.Array, difficulty: jax.Array, paper_prob: jax.Array
+                          hole_rot: jax.Array, difficulty: jax.Array, paper_prob: jax.Array,
+                          paper_drawn: jax.Array | None = None
                           ) -> tuple[jax.Array, jax.Array, jax.Array]:
         """(start joint angles, whether they are the paper's start pose, the drawn level u) for one
-        episode; u is 1 for a paper start."""
+        episode; u is 1 for a paper start. ``paper_drawn``: the paper-start draw, when the caller
+        needed it first (else drawn here with ``paper_prob``)."""
         c = self.config
         k_u, k_paper, k_dir, k_lat, k_noise = jax.random.split(key, 5)
         d = jnp.clip(difficulty, 0.0, 1.0)
@@ -403,7 +414,8 @@ class AssemblyEnv:
         # A pose the few Newton steps did not reach (out of reach, or a far hole) falls back to the
         # paper's start rather than starting off the axis it claims.
         converged = (res_pos < 1e-4) & (res_rot < 1e-3)
-        paper = (jax.random.uniform(k_paper) < paper_prob) | ~converged
+        drawn = jax.random.uniform(k_paper) < paper_prob if paper_drawn is None else paper_drawn
+        paper = drawn | ~converged
         return jnp.where(paper, q_paper, qpos), paper, jnp.where(paper, 1.0, u)
 
     def _reset_data(self, qpos: jax.Array, hole_pos: jax.Array, hole_quat: jax.Array):

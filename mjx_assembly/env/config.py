@@ -453,6 +453,21 @@ class EnvConfig:
     curriculum_frontier_width: float = 0.1
     """Width in u of the frontier that ``curriculum_frontier_share`` draws from."""
 
+    curriculum_pose_error: float = 0.0
+    """Difficulty at which a curriculum start's hole pose error reaches the ``hole_*_error``
+    magnitudes; from ``curriculum_pose_error_from`` up to it they grow linearly from none. Up to 2:
+    beyond 1 the starts have reached the paper's pose and the difficulty goes on growing the error
+    alone (with ``curriculum_pose_error_from`` 1, the start range first, then the error). Paper
+    starts and envs of ``paper_prob`` 1 (the trainer's noise-free envs) always draw the full error,
+    so the success the trainer reports at the paper's start is the full task's (a curriculum start
+    whose inverse kinematics fails falls back to the paper's pose with the scaled error). 0
+    (default): every episode draws the full error. Without it a start at the entrance on the
+    physical axis enters only where the drawn error is small, and a search that would be learnt on
+    small errors is never reached (RESULTS.md, sessions 36-39)."""
+
+    curriculum_pose_error_from: float = 0.0
+    """Difficulty below which curriculum starts draw no pose error (with ``curriculum_pose_error``)."""
+
     def __post_init__(self) -> None:
         check_numbers(self)
         check_bools(self)
@@ -522,6 +537,14 @@ class EnvConfig:
         if not (0.0 <= self.curriculum_frontier_share <= 1.0 and 0.0 < self.curriculum_frontier_width <= 1.0):
             raise ConfigError(f"curriculum_frontier_share must lie in [0, 1] and curriculum_frontier_width "
                               f"in (0, 1], got {self.curriculum_frontier_share}, {self.curriculum_frontier_width}")
+        if not 0.0 <= self.curriculum_pose_error <= 2.0:
+            raise ConfigError(f"curriculum_pose_error must lie in [0, 2], got {self.curriculum_pose_error}")
+        if self.curriculum_pose_error > 0 and not (self.start_curriculum and self.pose_uncertain):
+            raise ConfigError("curriculum_pose_error needs start_curriculum and a hole_*_error > 0")
+        if self.curriculum_pose_error_from != 0 and not (
+                0.0 <= self.curriculum_pose_error_from < self.curriculum_pose_error):
+            raise ConfigError(f"curriculum_pose_error_from must lie in [0, curriculum_pose_error), got "
+                              f"{self.curriculum_pose_error_from} with {self.curriculum_pose_error}")
         if not 0.0 <= self.curriculum_paper_prob <= 1.0:
             raise ConfigError(f"curriculum_paper_prob must lie in [0, 1], got {self.curriculum_paper_prob}")
         if not 0.0 < self.curriculum_bore_margin < self.success_depth:
@@ -574,6 +597,18 @@ class EnvConfig:
 
     def replace(self, **changes) -> "EnvConfig":
         return dataclasses.replace(self, **changes)
+
+    @property
+    def curriculum_top_difficulty(self) -> float:
+        """The curriculum's largest difficulty: 1 (the paper's start pose), or beyond it where the
+        pose error grows last (``curriculum_pose_error`` > 1)."""
+        return max(1.0, self.curriculum_pose_error)
+
+    def without_curriculum(self) -> "EnvConfig":
+        """This config with the start-state curriculum off, and the pose-error growth that rides
+        on it: every episode starts at ``start_qpos`` and draws the full error."""
+        return self.replace(start_curriculum=False, curriculum_pose_error=0.0,
+                            curriculum_pose_error_from=0.0)
 
 
 _FIELD_DEFAULTS = {f.name: f.default for f in dataclasses.fields(EnvConfig)}

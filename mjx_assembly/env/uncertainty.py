@@ -28,6 +28,15 @@ def pose_error_magnitudes(config: EnvConfig) -> np.ndarray:
     return np.array([getattr(config, f) for f in POSE_ERROR_FIELDS], np.float32)
 
 
+def curriculum_error_scale(difficulty: jax.Array, config: EnvConfig) -> jax.Array:
+    """The share of the pose error magnitudes a curriculum start draws at ``difficulty``
+    (``curriculum_pose_error``; 1 without it)."""
+    if config.curriculum_pose_error <= 0:
+        return jnp.ones_like(jnp.asarray(difficulty, jnp.float32))
+    lo, hi = config.curriculum_pose_error_from, config.curriculum_pose_error
+    return jnp.clip((jnp.asarray(difficulty, jnp.float32) - lo) / (hi - lo), 0.0, 1.0)
+
+
 def draw_pose_error(key: jax.Array, magnitudes: jax.Array, distribution: str) -> jax.Array:
     """One pose error ``[dx, dy, dz, tilt_x, tilt_y, yaw]`` (hole frame, m and rad).
 

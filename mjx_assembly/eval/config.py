@@ -59,7 +59,7 @@ def eval_env_config(base: EnvConfig, experiment: int, task: str | None = None,
     """
     config = base.replace(task=task) if task is not None else base
     # The start-state curriculum is a training device: every evaluation starts where the paper's do.
-    config = config.replace(start_curriculum=False)
+    config = config.without_curriculum()
     if paper_conditions:
         defaults = EnvConfig()
         config = config.replace(start_qpos=defaults.start_qpos, start_noise=0.0,

@@ -25,6 +25,7 @@ import numpy as np
 from mjx_assembly.agents import replay
 from mjx_assembly.agents.algorithms import Nets, layout_for_env, make_model
 from mjx_assembly.agents.types import Counters, LearnerState, Transition
+from mjx_assembly.env import uncertainty
 from mjx_assembly.env.expert import ExpertConfig, make_expert
 from mjx_assembly.names import EPISODE_ENDS
 from mjx_assembly.train.config import TrainConfig
@@ -61,11 +62,13 @@ def next_difficulty(difficulty: jax.Array, finished: jax.Array, successes: jax.A
     """The start-state curriculum's difficulty after one chunk in which ``finished`` curriculum
     episodes (paper starts left out) ended, ``successes`` of them assembled: up by
     ``curriculum_step`` at a rate of ``curriculum_promote`` or more, down below
-    ``curriculum_demote``, unchanged with fewer than ``curriculum_min_episodes`` episodes."""
+    ``curriculum_demote``, unchanged with fewer than ``curriculum_min_episodes`` episodes; within
+    [0, ``curriculum_top_difficulty``]."""
     rate = successes / jnp.maximum(finished, 1)
     step = config.curriculum_step * (finished >= config.curriculum_min_episodes)
     return jnp.clip(difficulty + step * ((rate >= config.curriculum_promote).astype(jnp.float32)
-                                         - (rate < config.curriculum_demote)), 0.0, 1.0)
+                                         - (rate < config.curriculum_demote)),
+                    0.0, config.env.curriculum_top_difficulty)
 
 
 def _outcome_keys(env_metrics: dict) -> list[str]:
@@ -318,6 +321,10 @@ def make_train(config: TrainConfig, env, sample_fn: Callable = replay.sample
                "paper_start_success_rate": _per(total["paper_finished"])(total["paper_success_sum"]),
                **{f"{LEVEL_SUCCESS}/{lo:.2f}-{hi:.2f}": _per(total[f"level{i}_finished"])(
                    total[f"level{i}_success_sum"]) for i, (lo, hi) in enumerate(LEVEL_BANDS)}}
+        if env_config.curriculum_pose_error > 0:
+            # The share of the hole_*_error magnitudes that the next chunk's curriculum starts draw.
+            out["curriculum_pose_error_scale"] = uncertainty.curriculum_error_scale(
+                jnp.mean(difficulty), env_config)
         return ls, out
 
     if config.num_seeds == 1:
