@@ -44,8 +44,7 @@ def main() -> None:
     env = make_env(cfg)
     keys = jax.random.split(jax.random.PRNGKey(0), args.trials)
     rec, trace = rollout(env, run.policy(), keys, args.steps, record=True)
-    adr = np.asarray(env._qpos_adr) if cfg.backend == "mjx" else np.arange(6)
-    tip_pos, _ = jax.vmap(jax.vmap(kinematics.tip_pose))(jnp.asarray(trace["qpos"][..., adr]))
+    tip_pos, _ = jax.vmap(jax.vmap(kinematics.tip_pose))(env.joint_angles_of(jnp.asarray(trace["qpos"])))
     hole = np.stack([rec["hole_x"], rec["hole_y"], rec["hole_z"]], axis=-1)
     # Height along the world vertical: the physical hole is tilted by at most the pose error.
     height = np.asarray(tip_pos)[..., 2] - hole[:, None, 2]

@@ -290,6 +290,11 @@ def test_mjx_places_the_physical_hole_and_observes_the_nominal_one():
     np.testing.assert_allclose(np.asarray(state.obs)[env.obs_layout["q_G"]],
                                np.asarray(kinematics.rotation_to_quaternion(jnp.asarray(info["obs_hole_rot"]))),
                                atol=5e-6)
+    # The arm's joints out of MJX's qpos, of one state or of a recorded trace.
+    np.testing.assert_allclose(np.asarray(env.joint_angles(state)), env.config.start_qpos, atol=1e-6)
+    trace = np.stack([np.asarray(state.data.qpos)] * 3)
+    np.testing.assert_array_equal(np.asarray(env.joint_angles_of(jnp.asarray(trace))),
+                                  np.stack([np.asarray(env.joint_angles(state))] * 3))
 
 
 def test_chamfer_geometry():

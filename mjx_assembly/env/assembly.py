@@ -442,8 +442,12 @@ class AssemblyEnv:
 
     def joint_angles(self, state: State) -> jax.Array:
         """The six measured joint angles (encoders), rad."""
-        qpos = state.data.qpos
-        return qpos[self._qpos_adr] if self.config.backend == "mjx" else qpos
+        return self.joint_angles_of(state.data.qpos)
+
+    def joint_angles_of(self, qpos: jax.Array) -> jax.Array:
+        """The six joint angles in the physics data's ``qpos`` (any leading axes, e.g. a recorded
+        trace), rad, read at the arm joints' addresses in the MJX model."""
+        return qpos[..., self._qpos_adr] if self.config.backend == "mjx" else qpos
 
     def wrench_reading(self, state: State) -> tuple[jax.Array, jax.Array]:
         """(reading [6], its change over the last step per second [6]) of the F/T sensor as a
