@@ -22,37 +22,8 @@ import numpy as np
 
 from mjx_assembly.env.assembly import make_env
 from mjx_assembly.eval.policies import expert_policy, load_run, search_policy
-
-ENDS = ("success", "collision", "out_of_workspace")
-"""The outcomes (``names.OUTCOMES``) that end an episode and that a row counts; the other trials
-reach the step limit."""
-
-
-def make_probe(env, policy):
-    """``probe(keys, level) -> (outcome flags [3, N], lengths [N])`` for one policy, jitted: each
-    trial's first episode from a start of level within ``curriculum_frontier_width`` below ``level``."""
-    steps = env.config.max_episode_steps
-
-    def one_reset(key, level):
-        return env.reset_with_hole(*env.reset_inputs(key), difficulty=level, paper_prob=jnp.float32(0.0))
-
-    @jax.jit
-    def probe(keys, level):
-        states = jax.vmap(one_reset, in_axes=(0, None))(keys, level)
-        n = keys.shape[0]
-        init = (states, jnp.ones(n, bool), jnp.zeros((len(ENDS), n), bool), jnp.zeros(n, jnp.int32))
-
-        def body(carry, _):
-            s, alive, ends, length = carry
-            nxt = jax.vmap(env.step)(s, jax.vmap(policy)(s))
-            ended = alive & (nxt.done > 0)
-            ends = jnp.stack([jnp.where(ended, nxt.metrics[o] > 0, e) for o, e in zip(ENDS, ends)])
-            return (nxt, alive & ~ended, ends, length + alive), None
-
-        (_, _, ends, length), _ = jax.lax.scan(body, init, None, length=steps)
-        return ends, length
-
-    return probe
+from mjx_assembly.eval.rollout import make_rollout, rollout
+from mjx_assembly.names import OUTCOMES
 
 
 def main() -> None:
@@ -79,17 +50,21 @@ def main() -> None:
     print(f"start_probe: {args.checkpoint} (chunk {run.step}), {args.trials} trials per row, "
           f"pose error {cfg.hole_lateral_error * 1e3:g} mm / {np.degrees(cfg.hole_tilt_error):g}° "
           f"({cfg.pose_error_distribution}), {cfg.max_episode_steps} steps")
-    print("| policy | start levels u | success | collision | left workspace | timeout | mean length |")
-    print("|---|---|---|---|---|---|---|")
+    print("| policy | start levels u | " + " | ".join(OUTCOMES) + " | mean length |")
+    print("|---|---|" + "---|" * len(OUTCOMES) + "---|")
+    steps = cfg.max_episode_steps
     for name in args.policy:
-        probe = make_probe(env, policies[name]())
+        policy = policies[name]()
+        compiled = make_rollout(env, policy, chunk_steps=25)   # one compile for every level
         for level in (float(x) for x in args.levels.split(",")):
             t0 = time.time()
-            ends, length = jax.device_get(probe(keys, jnp.float32(level)))
-            counts = ends.sum(axis=1)
-            timeout = args.trials - int(counts.sum())
-            print(f"| {name} | {max(level - args.width, 0):.2f}-{level:.2f} | {counts[0]} | {counts[1]} | "
-                  f"{counts[2]} | {timeout} | {length.mean():.0f} |  ({time.time() - t0:.0f} s)", flush=True)
+            # Curriculum starts only, of levels within --width below `level` (the frontier draw).
+            starts = {"difficulty": jnp.full(args.trials, level, jnp.float32),
+                      "paper_prob": jnp.zeros(args.trials, jnp.float32)}
+            rec, _ = rollout(env, policy, keys, steps, compiled=compiled, reset_args=starts)
+            counts = " | ".join(str(int(rec[o].sum())) for o in OUTCOMES)
+            print(f"| {name} | {max(level - args.width, 0):.2f}-{level:.2f} | {counts} | "
+                  f"{rec['length'].mean():.0f} |  ({time.time() - t0:.0f} s)", flush=True)
 
 
 if __name__ == "__main__":

@@ -99,10 +99,10 @@ def make_rollout(env, policy: Policy, chunk_steps: int, record: bool = False):
     terms = [f"reward/{t}" for t in REWARD_TERMS]
     act, _ = _split(policy)
 
-    def init_one(key, hole_pos, hole_quat, limit, *pose_error):
-        # An optional per-trial pose error size (robustness grids): one compile serves every size.
-        state = env.reset_with_hole(key, hole_pos, hole_quat,
-                                    **({"pose_error": pose_error[0]} if pose_error else {}))
+    def init_one(key, hole_pos, hole_quat, limit, reset_args):
+        # Optional per-trial ``reset_with_hole`` inputs (a robustness grid's pose error sizes):
+        # data, so one compile serves every value.
+        state = env.reset_with_hole(key, hole_pos, hole_quat, **reset_args)
         zero = jnp.zeros((), jnp.float32)
         rec = {
             "active": jnp.ones((), bool),
@@ -191,7 +191,8 @@ def make_rollout(env, policy: Policy, chunk_steps: int, record: bool = False):
 def rollout(env, policy: Policy, keys: jax.Array, max_steps: int, chunk_steps: int = 25,
             record: bool = False, compiled=None, hole_env=None,
             on_chunk: Callable[[int], None] | None = None,
-            pose_error: jax.Array | None = None) -> tuple[dict[str, np.ndarray], dict | None]:
+            pose_error: jax.Array | None = None,
+            reset_args: dict[str, jax.Array] | None = None) -> tuple[dict[str, np.ndarray], dict | None]:
     """Run every trial's first episode; per-trial records (numpy) and, with ``record``, traces.
 
     Traces are ``[trials, steps, ...]`` arrays plus ``live[trials, steps]`` (the step belongs to
@@ -200,13 +201,17 @@ def rollout(env, policy: Policy, keys: jax.Array, max_steps: int, chunk_steps: i
     poses come from ``hole_env`` (another experiment's env of the same task), else from ``env``.
     ``on_chunk(steps)`` is called after each scan of ``chunk_steps`` steps, and once more with the
     steps skipped when every trial ends early. ``pose_error`` ``[trials, 4]``: each trial's hole
-    pose error size (``AssemblyEnv.reset_with_hole``), else the env's own.
+    pose error size (``AssemblyEnv.reset_with_hole``), else the env's own. ``reset_args``: other
+    per-trial ``reset_with_hole`` inputs by name, ``[trials, ...]`` each (e.g. the curriculum's
+    ``difficulty`` and ``paper_prob``, to start from its levels).
     """
     init, run_chunk = compiled or make_rollout(env, policy, chunk_steps, record)
     params = _split(policy)[1]
-    extra = () if pose_error is None else (jnp.asarray(pose_error, jnp.float32),)
+    args = {k: jnp.asarray(v) for k, v in (reset_args or {}).items()}
+    if pose_error is not None:
+        args["pose_error"] = jnp.asarray(pose_error, jnp.float32)
     limit = jnp.full((keys.shape[0],), max_steps, jnp.int32)
-    carry = init(*reset_inputs(hole_env or env, keys), limit, *extra)
+    carry = init(*reset_inputs(hole_env or env, keys), limit, args)
     traces = []
     steps = 0
     while steps < max_steps:
