@@ -312,7 +312,8 @@ class AssemblyEnv:
             drawn = magnitudes
             if paper_first is not None:
                 grown = uncertainty.curriculum_error_scale(difficulty, c)
-                drawn = magnitudes * jnp.where(paper_first | (paper_prob >= 1.0), 1.0, grown)
+                # U[0, 1) < paper_prob: a noise-free env (paper_prob 1) always draws a paper start.
+                drawn = magnitudes * jnp.where(paper_first, 1.0, grown)
             # fold_in, not another split: the key stream of everything else stays as it was.
             error = uncertainty.draw_pose_error(jax.random.fold_in(k_start, 2), drawn,
                                                 c.pose_error_distribution)
