@@ -11,6 +11,7 @@
 #   bash benchmarks/gpu_rl.sh uncertain          # issue 18 item 5: gpu_rl on MJX with the hole pose
 #                                                # error, the wrench observed and F/T noise; the
 #                                                # robustness grid beside the expert and the search
+#                                                # (RESUME=1: continue the last call's run)
 #   bash benchmarks/gpu_rl.sh ppo                # brax's PPO on the gpu_rl env (benchmarks/brax_ppo.py),
 #                                                # one process per task and seed; needs the ppo extra
 #                                                # (wheels: brax, jaxopt, ml_collections, pyyaml)
@@ -37,10 +38,18 @@ split_job() { task=${1%%:*}; s=${1##*:}; }  # "TASK:SEED" -> task, s
 # claims 75% of it and all but the first die of CUDA_ERROR_OUT_OF_MEMORY (session 26, learn_par).
 export_actor() { XLA_PYTHON_CLIENT_MEM_FRACTION=${EXPORT_MEM_FRACTION:-0.05} python -m mjx_assembly.eval.export "$@"; }
 # RUN DEST [snapshots]: what comes back of a run directory: its config and metrics, and with
-# "snapshots" the actors train.py --snapshot-every kept (about 0.6 MB each), to choose one on a CPU.
+# "snapshots" the latest SNAPSHOTS_BACK (default 16) of the actors train.py --snapshot-every kept
+# (about 0.6 MB each), to choose one on a CPU. All of them would not: a run resumed over three
+# calls had 32, and all.tgz came back only under 16 MiB (session 40).
 return_run() {
   mkdir -p "$2"; cp "$1/config.json" "$1/metrics.jsonl" "$2/"
-  if [ "${3:-}" = snapshots ] && [ -d "$1/snapshots" ]; then cp -r "$1/snapshots" "$2/"; fi
+  local snap=$1/snapshots
+  if [ "${3:-}" = snapshots ] && [ -d "$snap/checkpoints" ]; then
+    mkdir -p "$2/snapshots/checkpoints"; cp "$snap/config.json" "$2/snapshots/"
+    for step in $(ls "$snap/checkpoints" | sort -n | tail -n ${SNAPSHOTS_BACK:-16}); do
+      cp -r "$snap/checkpoints/$step" "$2/snapshots/checkpoints/"
+    done
+  fi
 }
 case "$stage" in
   sweep)
@@ -209,10 +218,18 @@ case "$stage" in
     task_seed_jobs square 1; pids=()
     for j in "${jobs[@]}"; do
       split_job "$j"; run=runs/unc_${task}_s$s
+      if [ "${RESUME:-0}" = 1 ]; then
+        # Continue the run a previous call left on this warm machine (runs/ and the persistent
+        # compilation cache stay between calls, so the compile is mostly a cache read): the
+        # stored config, LEARN_SECONDS more of training, the same mirror, export and grid.
+        [ -f $run/config.json ] || { echo "uncertain: RESUME=1 but no $run on this machine"; exit 4; }
+        train_args="--out $run --resume"
+      else
+        train_args="--preset gpu_rl --backend mjx --task $task --seed $s --out $run --overwrite
+          --checkpoint-every 100000 --snapshot-every ${SNAPSHOT_EVERY:-10} $learn_flags ${EXTRA:-}"
+      fi
       XLA_PYTHON_CLIENT_MEM_FRACTION=$frac timeout $(( ${LEARN_SECONDS:-240} + 200 )) python train.py \
-        --preset gpu_rl --backend mjx --task $task --seed $s --out $run --overwrite --no-progress \
-        --max-seconds ${LEARN_SECONDS:-240} --checkpoint-every 100000 --snapshot-every ${SNAPSHOT_EVERY:-10} \
-        $learn_flags ${EXTRA:-} > "$OUT/unc_${task}_s$s.log" 2>&1 &
+        $train_args --no-progress --max-seconds ${LEARN_SECONDS:-240} > "$OUT/unc_${task}_s$s.log" 2>&1 &
       pids+=($!)
     done
     # A call cut before the stage copies the run out (an H100 compiles this chunk in ~150 s)
