@@ -40,7 +40,7 @@ export_actor() { XLA_PYTHON_CLIENT_MEM_FRACTION=${EXPORT_MEM_FRACTION:-0.05} pyt
 # RUN DEST [snapshots]: what comes back of a run directory: its config and metrics, and with
 # "snapshots" the latest SNAPSHOTS_BACK (default 16) of the actors train.py --snapshot-every kept
 # (about 0.6 MB each), to choose one on a CPU. All of them would not: a run resumed over three
-# calls had 32, and all.tgz came back only under 16 MiB (session 40).
+# calls had 34, and all.tgz comes back only under 16 MiB (session 40).
 return_run() {
   mkdir -p "$2"; cp "$1/config.json" "$1/metrics.jsonl" "$2/"
   local snap=$1/snapshots
@@ -210,7 +210,9 @@ case "$stage" in
     # learned actor, the expert and the search with its tilt follower, side by side, same env
     # and noise.
     env_flags="--env admittance=true --env contact_friction=0.3"
-    learn_flags="$env_flags --env hole_lateral_error=0.001 --env hole_tilt_error=0.01745
+    # LATERAL_ERROR (m) and TILT_ERROR (rad) widen the drawn error: EXTRA cannot, since train.py
+    # refuses a field given twice.
+    learn_flags="$env_flags --env hole_lateral_error=${LATERAL_ERROR:-0.001} --env hole_tilt_error=${TILT_ERROR:-0.01745}
       --env pose_error_distribution=uniform --env obs_wrench=true --env obs_wrench_history=4
       --env ft_noise_force=1.0"
     search_flags="--search follow_wall=0.2 --search follow_depth=0.02 --search slow_bore_depth=0.002

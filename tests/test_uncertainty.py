@@ -22,7 +22,9 @@ from mjx_assembly.env import compliance, kinematics, scene, uncertainty
 from mjx_assembly.env.expert import make_expert
 from mjx_assembly.env.search import SearchConfig, make_search
 from mjx_assembly.eval import robustness
-from mjx_assembly.eval.rollout import rollout
+from mjx_assembly.eval.config import EvalConfig, eval_env_config
+from mjx_assembly.eval.policies import load_run
+from mjx_assembly.eval.rollout import evaluate_policy, rollout
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 ALIGNED_20MM = (0.0, 0.30343, -0.27476, 0.0, 1.54214, 1.570796)
@@ -471,3 +473,21 @@ def test_search_slows_in_the_bore_below_its_slow_depth():
     assert fast.any() and slow.sum() >= 10, (fast.sum(), slow.sum())
     assert step[fast].max() > 0.0015, step[fast]
     np.testing.assert_allclose(step[slow], 1e-4, atol=2e-5)
+
+
+@pytest.mark.slow
+def test_shipped_uncertain_actor_learnt_from_reward_alone_assembles_half_a_millimetre_off_on_mjx():
+    """checkpoints/dmddpg_square_rl_gpu_mjx_uncertain (session 40): trained on MJX from reward
+    alone with the hole's pose error, shipped with 25 of 32 on MJX with the physical hole 0.5 mm
+    sideways (eval seed 0, 1 N of F/T noise; its eval_cpu_mjx_seed0/eval.md). Four trials of the
+    same cell, 120 steps (it assembles in ~71): an actor that has lost the skill, as the same
+    run's chunk-180 snapshot had (0 of 16), gets none; the bound leaves a trial or two to another
+    CPU's rounding of the contacts."""
+    run = load_run(os.path.join(ROOT, "checkpoints", "dmddpg_square_rl_gpu_mjx_uncertain"))
+    trained = run.train_config
+    assert trained.expert_fraction == 0 and trained.agent.bc_weight == 0
+    assert trained.env.backend == "mjx" and trained.env.obs_wrench and trained.env.admittance
+    assert (trained.env.hole_lateral_error, trained.env.hole_tilt_error) == pytest.approx((0.001, 0.01745))
+    env = make_env(eval_env_config(trained.env, 1).replace(hole_lateral_error=0.0005, ft_noise_force=1.0))
+    records = evaluate_policy(env, run.policy(), EvalConfig(trials=4, max_steps=120))
+    assert records["success"].sum() >= 2, records
