@@ -38,18 +38,22 @@ split_job() { task=${1%%:*}; s=${1##*:}; }  # "TASK:SEED" -> task, s
 # claims 75% of it and all but the first die of CUDA_ERROR_OUT_OF_MEMORY (session 26, learn_par).
 export_actor() { XLA_PYTHON_CLIENT_MEM_FRACTION=${EXPORT_MEM_FRACTION:-0.05} python -m mjx_assembly.eval.export "$@"; }
 # RUN DEST [snapshots]: what comes back of a run directory: its config and metrics, and with
-# "snapshots" the latest SNAPSHOTS_BACK (default 16) of the actors train.py --snapshot-every kept
-# (about 0.6 MB each), to choose one on a CPU. All of them would not: a run resumed over three
-# calls had 34, and all.tgz comes back only under 16 MiB (session 40).
+# "snapshots" the latest SNAPSHOTS_BACK (default 8) of the actors train.py --snapshot-every kept
+# (about 0.6 MB each; the slow average's and, in snapshots_online, the online actor's), to choose
+# one on a CPU. All of them would not: a run resumed over three calls had 34, and all.tgz comes
+# back only under 16 MiB (session 40).
 return_run() {
   mkdir -p "$2"; cp "$1/config.json" "$1/metrics.jsonl" "$2/"
-  local snap=$1/snapshots
-  if [ "${3:-}" = snapshots ] && [ -d "$snap/checkpoints" ]; then
-    mkdir -p "$2/snapshots/checkpoints"; cp "$snap/config.json" "$2/snapshots/"
-    for step in $(ls "$snap/checkpoints" | sort -n | tail -n ${SNAPSHOTS_BACK:-16}); do
-      cp -r "$snap/checkpoints/$step" "$2/snapshots/checkpoints/"
+  [ "${3:-}" = snapshots ] || return 0
+  local kind snap step
+  for kind in snapshots snapshots_online; do
+    snap=$1/$kind; [ -d "$snap/checkpoints" ] || continue
+    # Afresh each time: the stage's mirror calls this every 15 s, and older copies would add up.
+    rm -rf "$2/$kind"; mkdir -p "$2/$kind/checkpoints"; cp "$snap/config.json" "$2/$kind/"
+    for step in $(ls "$snap/checkpoints" | sort -n | tail -n ${SNAPSHOTS_BACK:-8}); do
+      cp -r "$snap/checkpoints/$step" "$2/$kind/checkpoints/"
     done
-  fi
+  done
 }
 case "$stage" in
   sweep)

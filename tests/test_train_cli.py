@@ -137,6 +137,14 @@ def test_stop_and_resume_matches_straight_run(tmp_path, jax_cache):
         got, want = load_run(snapshots, step), load_run(straight, step)
         assert got.actor == want.actor == "average"
         jax.tree.map(np.testing.assert_array_equal, got.actor_params, want.actor_params)
+    # Beside the average, the online actor of the same chunks: the straight run's actor/params.
+    online = os.path.join(split, "snapshots_online")
+    assert sorted(map(int, os.listdir(os.path.join(online, "checkpoints")))) == [1, 2, 3, 4]
+    got = load_run(online, 4)
+    assert got.actor == "online"
+    jax.tree.map(lambda x, y: np.testing.assert_array_equal(x, np.asarray(y)), got.actor_params, a.actor.params)
+    assert not all(np.array_equal(x, y) for x, y in zip(jax.tree.leaves(got.actor_params),
+                                                       jax.tree.leaves(load_run(snapshots, 4).actor_params)))
 
 
 def test_max_seconds_stops_after_a_chunk_with_a_checkpoint(tmp_path, jax_cache):

@@ -35,8 +35,8 @@ from mjx_assembly.train.distributed import (DistributedError, check_devices, des
                                             make_sharded_train, maybe_initialize_distributed)
 from mjx_assembly.train.first_run import default_run, outcome_line, startup_line
 from mjx_assembly.train.logs import MetricsWriter, Progress, read_metrics, summary
-from mjx_assembly.train.rundir import (SNAPSHOT_DIR, RunDirError, TermSignal, claim, read_stored_config,
-                                       write_json)
+from mjx_assembly.train.rundir import (ONLINE_SNAPSHOT_DIR, SNAPSHOT_DIR, RunDirError, TermSignal, claim,
+                                       read_stored_config, write_json)
 from mjx_assembly.train.trainer import chunk_row, nonfinite_report, seed_key
 
 # The env fields that keep flags of their own (every other one is --env FIELD=VALUE).
@@ -252,24 +252,30 @@ def _restore_intact(ckpt, abstract_state, out: str):
 class Snapshots:
     """The evaluated actor alone every ``config.snapshot_every`` chunks, every one kept, in
     ``out/snapshots``: a run directory of its own (the run's config.json, marked as an export of
-    that actor, and ``checkpoints/<chunk>``) that eval.py and benchmarks/checkpoint_sweep.py read."""
+    that actor, and ``checkpoints/<chunk>``) that eval.py and benchmarks/checkpoint_sweep.py read.
+    A run evaluated by its slow actor average also keeps the online actor, the one its noise-free
+    envs act with, in ``out/snapshots_online``: in a run whose actor swings the two part ways
+    (benchmarks/RESULTS.md, session 40)."""
 
     def __init__(self, out: str, config: TrainConfig, config_json: dict):
         self.every = config.snapshot_every
-        self.average = config.actor_average_rate > 0
-        self.directory = os.path.join(out, SNAPSHOT_DIR)
         self.last = None
+        kinds = {SNAPSHOT_DIR: "average" if config.actor_average_rate > 0 else "online"}
+        if config.actor_average_rate > 0:
+            kinds[ONLINE_SNAPSHOT_DIR] = "online"
+        self.directories = {os.path.join(out, name): actor for name, actor in kinds.items()}
         if self.every:
-            os.makedirs(self.directory, exist_ok=True)
-            marker = {"run_dir": os.path.normpath(out), "snapshot_every": self.every,
-                      "actor": "average" if self.average else "online"}
-            write_json(os.path.join(self.directory, "config.json"), {**config_json, "exported_from": marker})
+            for directory, actor in self.directories.items():
+                os.makedirs(directory, exist_ok=True)
+                marker = {"run_dir": os.path.normpath(out), "snapshot_every": self.every, "actor": actor}
+                write_json(os.path.join(directory, "config.json"), {**config_json, "exported_from": marker})
 
     def save(self, chunk: int, state, force: bool = False) -> None:
         if not self.every or chunk == self.last or not (force or chunk % self.every == 0):
             return
-        params = state.actor_average if self.average else state.actor.params
-        save_actor(os.path.join(self.directory, "checkpoints"), chunk, params, keep=None)
+        for directory, actor in self.directories.items():
+            params = state.actor_average if actor == "average" else state.actor.params
+            save_actor(os.path.join(directory, "checkpoints"), chunk, params, keep=None)
         self.last = chunk
 
 

@@ -162,7 +162,8 @@ class TrainConfig:
     ``<out>/snapshots``, a run directory that eval.py, the export and
     benchmarks/checkpoint_sweep.py read like the run's own: the way to choose a checkpoint on
     held-out poses when the whole learner state (the replay: ~1.25 GB at the GPU presets) is too
-    large to keep many of. 0: none."""
+    large to keep many of. A run evaluated by its slow actor average (``actor_average_rate``) also
+    keeps the online actor's in ``<out>/snapshots_online``. 0: none."""
 
     def __post_init__(self) -> None:
         if not isinstance(self.env, EnvConfig) or not isinstance(self.agent, AgentConfig):

@@ -21,8 +21,10 @@ from mjx_assembly.train.logs import METRICS_FILE, PACKED_METRICS_FILE
 LOCK_NAME = ".lock"
 SNAPSHOT_DIR = "snapshots"
 """Where a run keeps its actor snapshots (``TrainConfig.snapshot_every``): a run directory itself."""
+ONLINE_SNAPSHOT_DIR = "snapshots_online"
+"""Where a run trained with a slow actor average also keeps the online actor's snapshots."""
 RUN_FILES = ("config.json", METRICS_FILE, PACKED_METRICS_FILE, "checkpoints", "checkpoints.damaged",
-             "tensorboard", SNAPSHOT_DIR)
+             "tensorboard", SNAPSHOT_DIR, ONLINE_SNAPSHOT_DIR)
 """What a train.py run writes into its directory (what ``--overwrite`` removes)."""
 
 
