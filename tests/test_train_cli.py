@@ -6,6 +6,7 @@ import json
 import os
 import subprocess
 import sys
+from types import SimpleNamespace
 
 import jax
 import numpy as np
@@ -15,8 +16,8 @@ from mjx_assembly import make_env
 from mjx_assembly.commands import train
 from mjx_assembly.eval.policies import load_run
 from mjx_assembly.names import CHUNK_KEYS
-from mjx_assembly.train.checkpoint import Checkpointer
-from mjx_assembly.train.config import TrainConfig
+from mjx_assembly.train.checkpoint import Checkpointer, restore_actor
+from mjx_assembly.train.config import TrainConfig, preset
 from mjx_assembly.train.trainer import make_train, seed_key
 from synthetic_runs import pack_metrics
 
@@ -145,6 +146,29 @@ def test_stop_and_resume_matches_straight_run(tmp_path, jax_cache):
     jax.tree.map(lambda x, y: np.testing.assert_array_equal(x, np.asarray(y)), got.actor_params, a.actor.params)
     assert not all(np.array_equal(x, y) for x, y in zip(jax.tree.leaves(got.actor_params),
                                                        jax.tree.leaves(load_run(snapshots, 4).actor_params)))
+
+
+@pytest.mark.parametrize("rate, kinds", [(0.0, {"snapshots": "online"}),
+                                         (0.01, {"snapshots": "average", "snapshots_online": "online"})])
+def test_snapshots_keep_the_evaluated_actor_and_with_an_average_the_online_one(tmp_path, rate, kinds):
+    """Without a slow average the snapshots are the online actor alone; with one, the average
+    (what eval.py evaluates) in snapshots/ and the online actor beside it, each marked as such."""
+    config = preset("cpu_rl").replace(actor_average_rate=rate, snapshot_every=2)
+    out = str(tmp_path / "run")
+    snapshots = train.Snapshots(out, config, {"config": config.to_dict()})
+    state = SimpleNamespace(actor=SimpleNamespace(params={"w": np.ones(3, np.float32)}),
+                            actor_average={"w": np.full(3, 2.0, np.float32)} if rate else None)
+    for chunk in (1, 2, 3):
+        snapshots.save(chunk, state)
+    snapshots.save(3, state, force=True)
+    assert sorted(os.listdir(out)) == sorted(kinds)
+    for name, actor in kinds.items():
+        marker = json.load(open(os.path.join(out, name, "config.json")))["exported_from"]
+        assert marker["actor"] == actor and marker["snapshot_every"] == 2
+        assert sorted(map(int, os.listdir(os.path.join(out, name, "checkpoints")))) == [2, 3]
+        params = restore_actor(os.path.join(out, name, "checkpoints"), 3, {"w": np.zeros(3, np.float32)},
+                               allow_nonfinite=False, warn=print)
+        np.testing.assert_array_equal(params["w"], 2.0 if actor == "average" else 1.0)
 
 
 def test_max_seconds_stops_after_a_chunk_with_a_checkpoint(tmp_path, jax_cache):

@@ -260,9 +260,8 @@ class Snapshots:
     def __init__(self, out: str, config: TrainConfig, config_json: dict):
         self.every = config.snapshot_every
         self.last = None
-        kinds = {SNAPSHOT_DIR: "average" if config.actor_average_rate > 0 else "online"}
-        if config.actor_average_rate > 0:
-            kinds[ONLINE_SNAPSHOT_DIR] = "online"
+        kinds = ({SNAPSHOT_DIR: "average", ONLINE_SNAPSHOT_DIR: "online"} if config.actor_average_rate > 0
+                 else {SNAPSHOT_DIR: "online"})
         self.directories = {os.path.join(out, name): actor for name, actor in kinds.items()}
         if self.every:
             for directory, actor in self.directories.items():
