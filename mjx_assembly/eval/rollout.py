@@ -191,7 +191,6 @@ def make_rollout(env, policy: Policy, chunk_steps: int, record: bool = False):
 def rollout(env, policy: Policy, keys: jax.Array, max_steps: int, chunk_steps: int = 25,
             record: bool = False, compiled=None, hole_env=None,
             on_chunk: Callable[[int], None] | None = None,
-            pose_error: jax.Array | None = None,
             reset_args: dict[str, jax.Array] | None = None) -> tuple[dict[str, np.ndarray], dict | None]:
     """Run every trial's first episode; per-trial records (numpy) and, with ``record``, traces.
 
@@ -200,16 +199,14 @@ def rollout(env, policy: Policy, keys: jax.Array, max_steps: int, chunk_steps: i
     ``policy`` or for a policy of the same function, whose parameters ``policy`` replaces); hole
     poses come from ``hole_env`` (another experiment's env of the same task), else from ``env``.
     ``on_chunk(steps)`` is called after each scan of ``chunk_steps`` steps, and once more with the
-    steps skipped when every trial ends early. ``pose_error`` ``[trials, 4]``: each trial's hole
-    pose error size (``AssemblyEnv.reset_with_hole``), else the env's own. ``reset_args``: other
-    per-trial ``reset_with_hole`` inputs by name, ``[trials, ...]`` each (e.g. the curriculum's
-    ``difficulty`` and ``paper_prob``, to start from its levels).
+    steps skipped when every trial ends early. ``reset_args``: per-trial ``reset_with_hole``
+    inputs by name, ``[trials, ...]`` each (e.g. ``pose_error`` ``[trials, 4]``, each trial's hole
+    pose error size, else the env's own; or the curriculum's ``difficulty`` and ``paper_prob``, to
+    start from its levels).
     """
     init, run_chunk = compiled or make_rollout(env, policy, chunk_steps, record)
     params = _split(policy)[1]
     args = {k: jnp.asarray(v) for k, v in (reset_args or {}).items()}
-    if pose_error is not None:
-        args["pose_error"] = jnp.asarray(pose_error, jnp.float32)
     limit = jnp.full((keys.shape[0],), max_steps, jnp.int32)
     carry = init(*reset_inputs(hole_env or env, keys), limit, args)
     traces = []
@@ -271,7 +268,7 @@ def evaluate_policy(env, policy: Policy, config: EvalConfig, hole_env=None,
     try:
         for start in range(0, config.trials, batch):
             chunk = keys[start:start + batch]
-            sizes = None if pose_error is None else jnp.asarray(pose_error[start:start + batch])
+            sizes = None if pose_error is None else jnp.asarray(pose_error[start:start + batch], jnp.float32)
             pad = batch - chunk.shape[0]
             if pad:  # one compiled shape: pad the last batch with repeats, dropped below
                 chunk = jnp.concatenate([chunk, jnp.repeat(chunk[-1:], pad, axis=0)])
@@ -279,7 +276,7 @@ def evaluate_policy(env, policy: Policy, config: EvalConfig, hole_env=None,
                     sizes = jnp.concatenate([sizes, jnp.repeat(sizes[-1:], pad, axis=0)])
             records, _ = rollout(env, policy, chunk, max_steps, config.chunk_steps, compiled=compiled,
                                  hole_env=hole_env, on_chunk=bar.update if bar else None,
-                                 pose_error=sizes)
+                                 reset_args=None if sizes is None else {"pose_error": sizes})
             parts.append({k: v[:batch - pad] for k, v in records.items()})
     finally:
         if bar is not None:
