@@ -4,7 +4,8 @@ The eval's tables say how trials end; this says what the shaft did on the way: e
 height above the physical hole's entrance plane, distance from its axis, orientation error, the
 F/T rates and the step's reward with its shaping part. The env is the evaluation's
 (``eval_env_config``: the run's training env at an experiment's test conditions), with the physical
-hole ``--pose-error-mm`` / ``--pose-error-deg`` off the observed one, as ``eval.py``'s flags.
+hole ``--pose-error-mm`` / ``--pose-error-deg`` off the observed one and ``--env`` fields on top
+(``--env ft_noise_force=1.0`` puts back the F/T noise a run trained with), as ``eval.py``'s flags.
 
     python benchmarks/actor_trace.py runs/unc_square_s0/policy --pose-error-mm 1 --steps 400
 """
@@ -17,6 +18,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from mjx_assembly.cli_fields import parse_assignments
 from mjx_assembly.env import kinematics
 from mjx_assembly.env.assembly import make_env
 from mjx_assembly.eval.config import eval_env_config
@@ -35,10 +37,14 @@ def main() -> None:
     p.add_argument("--trials", type=int, default=2)
     p.add_argument("--steps", type=int, default=400, help="step limit")
     p.add_argument("--every", type=int, default=25, help="print every N-th step")
+    p.add_argument("--from-step", type=int, default=0, help="print from this step on")
+    p.add_argument("--env", action="append", default=[], metavar="FIELD=JSON",
+                   help="an EnvConfig field on top of the experiment's test conditions, as eval.py's --env")
     args = p.parse_args()
 
     run = load_run(args.checkpoint)
-    cfg = eval_env_config(run.train_config.env, args.experiment).replace(max_episode_steps=args.steps)
+    cfg = eval_env_config(run.train_config.env, args.experiment).replace(
+        max_episode_steps=args.steps, **dict(parse_assignments(p, args.env, "--env")))
     if args.pose_error_mm or args.pose_error_deg:
         cfg = with_pose_error(cfg, args.pose_error_mm, args.pose_error_deg)
     env = make_env(cfg)
@@ -53,7 +59,7 @@ def main() -> None:
         n = int(rec["length"][i])
         print(f"trial {i}: {outcome} after {n} steps, return {rec['return'][i]:.1f} "
               f"(shaping {rec['sum/reward/shaping'][i]:.1f})")
-        for t in sorted(set(range(0, n, args.every)) | {n - 1}):
+        for t in sorted(set(range(args.from_step, n, args.every)) | {n - 1}):
             print(f"  step {t:4d}: height {height[i, t] * 1e3:8.2f} mm, lateral "
                   f"{trace['lateral_error'][i, t] * 1e3:8.3f} mm, orientation "
                   f"{np.degrees(trace['orientation_error'][i, t]):7.2f}°, rates "
