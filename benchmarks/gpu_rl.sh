@@ -225,10 +225,10 @@ case "$stage" in
     for j in "${jobs[@]}"; do
       split_job "$j"; run=runs/unc_${task}_s$s
       if [ "${RESUME:-0}" = 1 ]; then
-        # Continue the run a previous call left on this warm machine (runs/ stays between
-        # calls; the compile is repeated, the persistent cache saving little of it: 61 s against
-        # 65 s in session 40): the stored config, LEARN_SECONDS more of training, the same
-        # mirror, export and grid.
+        # Continue the run a previous call left on this warm machine (runs/ and the persistent
+        # compilation cache stay between calls; the cache has saved little or most of the
+        # compile: 61 s against 65 s in session 40, 20 s against 64 s in session 41): the stored
+        # config, LEARN_SECONDS more of training, the same mirror, export and grid.
         [ -f $run/config.json ] || { echo "uncertain: RESUME=1 but no $run on this machine"; exit 4; }
         train_args="--out $run --resume"
       else
