@@ -18,6 +18,7 @@ from mjx_assembly.env.config import EnvConfig
 from mjx_assembly.eval.config import eval_env_config
 from mjx_assembly.train.config import preset
 from mjx_assembly.train.trainer import make_train, next_difficulty
+from repo_scripts import load_script
 from test_kinematics import _mdh_chain
 from test_uncertainty import ALIGNED_20MM
 
@@ -383,6 +384,53 @@ def test_cartesian_refinement_moves_the_joints_as_the_pseudo_inverse():
     assert drift[0] > 2e-4 and drift[1] < 5e-5, drift
     with pytest.raises(ConfigError, match="cartesian_refinement"):
         EnvConfig(cartesian_refinement=-1)
+
+
+def test_cartesian_newton_puts_the_tip_on_the_pose_the_action_names():
+    """One pass of correction on the forward kinematics (``cartesian_newton``) after the refined
+    step takes a 10 mm descent with a 0.5° turn to its goal pose within micrometres, where the
+    linear step alone ends tens of micrometres off (the arm's curvature): the goal written out in
+    float64 numpy (Rodrigues), the pose reached from the MDH product."""
+    from mjx_assembly.env.assembly import _limited_joint_step
+    hole_pos, hole_rot = jnp.asarray(EnvConfig().hole_pos), jnp.eye(3)
+    q = kinematics.inverse_kinematics(hole_pos + jnp.array([0.0, 0.0, -0.04]), hole_rot,
+                                      jnp.array(ALIGNED_20MM), iterations=60)[0]
+    omega = np.array([0.0, math.radians(0.5), 0.0])
+    twist = jnp.asarray(np.concatenate([[0.0, 0.0, -0.01], omega]), jnp.float32)
+    start = _mdh_chain(np.asarray(q, np.float64))[-1]
+    k = np.array([[0, -omega[2], omega[1]], [omega[2], 0, -omega[0]], [-omega[1], omega[0], 0]])
+    angle = np.linalg.norm(omega)
+    turn = np.eye(3) + np.sin(angle) / angle * k + (1 - np.cos(angle)) / angle ** 2 * k @ k
+    tip_offset = np.linalg.solve(start[:3, :3], np.asarray(kinematics.tip_pose(q)[0]) - start[:3, 3])
+    goal_rot = turn @ start[:3, :3]
+    goal_pos = start[:3, :3] @ tip_offset + start[:3, 3] + np.array([0.0, 0.0, -0.01])
+
+    def miss(newton):
+        dq = _limited_joint_step(twist, q, 0.01, 1.0, 1, newton)
+        end = _mdh_chain(np.asarray(q + dq, np.float64))[-1]
+        pos = end[:3, :3] @ tip_offset + end[:3, 3]
+        rot = goal_rot @ end[:3, :3].T
+        return np.linalg.norm(pos - goal_pos), np.arccos(np.clip((np.trace(rot) - 1) / 2, -1, 1))
+
+    (pos0, rot0), (pos1, rot1) = miss(0), miss(1)
+    assert pos0 > 1e-5 and pos1 < 1e-6 and rot1 < 1e-5, (pos0, rot0, pos1, rot1)
+    with pytest.raises(ConfigError, match="cartesian_newton"):
+        EnvConfig(cartesian_newton=-1)
+
+
+def test_descent_drift_script_measures_the_corrected_steps_straighter():
+    """benchmarks/descent_drift.py at gpu_rl's randomized hole poses: per pose, the refined step
+    drifts less sideways and travels closer to the full 10 mm than the plain damped one, the
+    refined step with the Newton correction less than a micrometre, and the lateral unit it reports
+    is the fine one that has to cancel the drift."""
+    script = load_script("benchmarks/descent_drift.py")
+    env = preset("gpu_rl").env
+    r = script.descent_drift(env, 2, 0.02, steps=("damped", "refinement 1", "refinement 1, newton 1"))
+    assert np.all(r["drift/refinement 1"] < r["drift/damped"]), r
+    assert np.all(np.abs(r["travel/refinement 1"] - 0.01) < np.abs(r["travel/damped"] - 0.01)), r
+    assert np.all(r["drift/refinement 1, newton 1"] < 1e-6), r
+    np.testing.assert_allclose(r["travel/refinement 1, newton 1"], 0.01, atol=1e-6)
+    np.testing.assert_allclose(r["unit"], env.fine_lateral_step, rtol=1e-5)
 
 
 def test_log_scale_shaping_pays_every_halving_alike():

@@ -477,18 +477,18 @@ def test_search_slows_in_the_bore_below_its_slow_depth():
 
 # The shipped actors trained from reward alone with the hole's pose error, each with a snapshot of
 # its own run that has lost the skill and scores 0 of 16 in the tested cell (eval seed 0): the
-# square's chunk 180 (session 40: it hovers, all timeouts), the round's online chunk 30 (session 41,
-# before it first assembled).
+# square's online chunk 60 (session 42: it hovers, all timeouts), the round's online chunk 30
+# (session 41, before it first assembled).
 SHIPPED_UNCERTAIN = ["dmddpg_square_rl_gpu_mjx_uncertain", "dmddpg_round_rl_gpu_mjx_uncertain"]
 
 
 @pytest.mark.slow
 @pytest.mark.parametrize("folder", SHIPPED_UNCERTAIN)
 def test_shipped_uncertain_actor_learnt_from_reward_alone_assembles_half_a_millimetre_off_on_mjx(folder):
-    """checkpoints/dmddpg_{square,round}_rl_gpu_mjx_uncertain (sessions 40 and 41): trained on
+    """checkpoints/dmddpg_{square,round}_rl_gpu_mjx_uncertain (sessions 42 and 41): trained on
     MJX from reward alone with the hole's pose error; with the physical hole 0.5 mm sideways (eval
-    seed 0, 1 N of F/T noise) the square one got 25 of 32 and the round one 15 of 16 (their
-    eval_cpu_mjx_seed0/eval.md). Four trials of that cell, 120 steps (they assemble in 71-72): an
+    seed 0, 1 N of F/T noise) the square one got 15 of 16 and the round one 15 of 16 (their
+    eval_cpu_mjx_seed0/eval.md). Four trials of that cell, 120 steps (they assemble in 71-80): an
     actor that has lost the skill gets none; the bound leaves a trial or two to another CPU's
     rounding of the contacts."""
     run = load_run(os.path.join(ROOT, "checkpoints", folder))

@@ -578,7 +578,7 @@ class AssemblyEnv:
         twist_hole = action * self.twist_per_action(target, hole_pos, hole_rot)
         twist = jnp.concatenate([hole_rot @ twist_hole[:3], hole_rot @ twist_hole[3:]])
         return _limited_joint_step(twist, target, c.cartesian_damping, c.max_joint_step,
-                                   c.cartesian_refinement)
+                                   c.cartesian_refinement, c.cartesian_newton)
 
     @full_float32
     def action_of_twist(self, twist: jax.Array, target: jax.Array, hole_pos: jax.Array,
@@ -594,7 +594,7 @@ class AssemblyEnv:
                             / c.max_joint_step, -1.0, 1.0)
         # With refinement passes the env's step is close to the undamped one, which the damped step
         # this compensates for is not: there the action of the plain twist is the closer one.
-        if damping != c.cartesian_damping and c.cartesian_refinement == 0:
+        if damping != c.cartesian_damping and c.cartesian_refinement == 0 and c.cartesian_newton == 0:
             # The env solves a Cartesian action with its own damping d, which shortens the twist
             # by sigma^2 / (sigma^2 + d) along each of the Jacobian's singular directions (at d
             # 0.01, the reward-only presets', the expert's descent drifted into the wall: MJX
@@ -727,14 +727,30 @@ class AssemblyEnv:
 
 
 def _limited_joint_step(twist: jax.Array, qpos: jax.Array, damping: float, max_joint_step: float,
-                        refinement: int = 0):
+                        refinement: int = 0, newton: int = 0) -> jax.Array:
     """Damped-least-squares joint increment for a tip twist, with ``refinement`` passes of
-    iterative refinement towards the undamped solution, shrunk as a whole to the joint limit."""
-    jac = kinematics.tip_jacobian(qpos)
-    normal = jac.T @ jac + damping * jnp.eye(6, dtype=jac.dtype)
-    dq = jnp.linalg.solve(normal, jac.T @ twist)
-    for _ in range(refinement):
-        dq = dq + jnp.linalg.solve(normal, jac.T @ (twist - jac @ dq))
+    iterative refinement towards the undamped solution and ``newton`` passes of correction on the
+    forward kinematics towards the tip pose the twist names, shrunk as a whole to the joint limit."""
+
+    def solve(error: jax.Array, q: jax.Array) -> jax.Array:
+        jac = kinematics.tip_jacobian(q)
+        normal = jac.T @ jac + damping * jnp.eye(6, dtype=jac.dtype)
+        dq = jnp.linalg.solve(normal, jac.T @ error)
+        for _ in range(refinement):
+            dq = dq + jnp.linalg.solve(normal, jac.T @ (error - jac @ dq))
+        return dq
+
+    dq = solve(twist, qpos)
+    if newton:
+        # The linear step leaves the curvature of the arm's motion (a 10 mm descent ends ~0.04 mm
+        # off its line even with the undamped inverse); measured against the goal pose it shrinks
+        # with the square of the step.
+        pos0, rot0 = kinematics.tip_pose(qpos)
+        goal_pos, goal_rot = pos0 + twist[:3], kinematics.rotation_vector_matrix(twist[3:]) @ rot0
+        for _ in range(newton):
+            pos, rot = kinematics.tip_pose(qpos + dq)
+            error = jnp.concatenate([goal_pos - pos, kinematics.rotation_error_vector(rot, goal_rot)])
+            dq = dq + solve(error, qpos + dq)
     return dq * jnp.minimum(1.0, max_joint_step / (jnp.max(jnp.abs(dq)) + 1e-12))
 
 

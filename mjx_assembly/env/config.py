@@ -86,7 +86,16 @@ class EnvConfig:
     Jacobian (value σ) by damping / (σ² + damping), and along a vanishing σ the step stays damped.
     0 (default): the damped step alone. At damping 0.01 a 10 mm descent in the bore drifts about
     0.3 mm sideways, most of the 0.4 mm gap, that the actor must cancel each step; with one pass
-    0.01-0.02 mm (benchmarks/LEVERS_CPU.md, session 32)."""
+    0.01-0.02 mm (benchmarks/LEVERS_CPU.md, session 32). At gpu_rl's randomized hole poses one
+    descent step drifts 0.17 mm (median of 64; p90 0.46) plain and 0.037 mm (p90 0.06) with one
+    pass: what is left is the arm's curvature, which ``cartesian_newton`` removes
+    (benchmarks/RESULTS.md, session 42)."""
+
+    cartesian_newton: int = 0
+    """'cartesian' only: passes of correction on the forward kinematics after the linear step:
+    each measures where the joint step puts the tip against the pose the action names and solves
+    the Jacobian again for the difference, as a controller interpolating in Cartesian space would.
+    0 (default): the linear step alone, whose 10 mm descent bends 0.04-0.09 mm off its line."""
 
     fine_lateral_step: float = 0.0
     """'cartesian' only: lateral tip translation per step at action ±1 near the hole, m; 0 keeps
@@ -503,6 +512,8 @@ class EnvConfig:
                                   f"got {k} ({fine} {floor})")
         if self.cartesian_refinement < 0:
             raise ConfigError(f"cartesian_refinement must be >= 0, got {self.cartesian_refinement}")
+        if self.cartesian_newton < 0:
+            raise ConfigError(f"cartesian_newton must be >= 0, got {self.cartesian_newton}")
         if self.axial_step_per_error < 0 or not 0.0 < self.fine_axial_step <= self.max_translation_step:
             raise ConfigError(f"axial_step_per_error must be >= 0 and fine_axial_step in (0, "
                               f"max_translation_step = {self.max_translation_step}], got "

@@ -153,6 +153,13 @@ def rotation_angle(rot: jax.Array) -> jax.Array:
     return jnp.arctan2(0.5 * jnp.linalg.norm(skew), 0.5 * (jnp.trace(rot) - 1.0))
 
 
+def rotation_vector_matrix(omega: jax.Array) -> jax.Array:
+    """exp([ω]): the rotation by |ω| about ω (the inverse of ``rotation_error_vector``'s log)."""
+    angle = jnp.linalg.norm(omega)
+    axis = omega / jnp.maximum(angle, 1e-12)
+    return quaternion_to_rotation(axis_angle_quaternion(axis, angle))
+
+
 def rotation_error_vector(rot_current: jax.Array, rot_target: jax.Array) -> jax.Array:
     """World-frame rotation vector ω with exp([ω]) R_current = R_target (the log map)."""
     delta = rot_target @ rot_current.T
