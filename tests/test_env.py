@@ -250,13 +250,16 @@ def test_cartesian_actions_move_the_tip_along_the_hole_axes():
         make_env(task="square", action_space="cartesian", max_translation_step=0.2)
 
 
-def test_cartesian_action_of_twist_makes_the_step_of_the_asked_damping():
+@pytest.mark.parametrize("refinement", [0, 1])
+def test_cartesian_action_of_twist_makes_the_step_of_the_asked_damping(refinement):
     """The reward-only presets solve a Cartesian action with damping 0.01 (``cartesian_damping``),
     which shortens the expert's twist along the arm's weak directions (its descent then drifted
-    into the wall: 8/8 collisions on the toy in ``gpu_rl``'s env). ``action_of_twist(...,
-    damping=d)`` picks the action whose joint step under the env's damping is the damped
-    least-squares step at d, against numpy's solve in float64."""
-    env = make_env(task="square", backend="kinematic", action_space="cartesian", cartesian_damping=0.01)
+    into the wall: 8/8 collisions on the toy in ``gpu_rl``'s env); refinement passes shorten it
+    less but still (the search's open-loop descent in the bore met the wall 0.4 mm off under one
+    pass). ``action_of_twist(..., damping=d)`` picks the action whose joint step under the env's
+    solve is the damped least-squares step at d, against numpy's solve in float64."""
+    env = make_env(task="square", backend="kinematic", action_space="cartesian", cartesian_damping=0.01,
+                   cartesian_refinement=refinement)
     state = env.reset(jax.random.PRNGKey(0))
     q, hole_pos, hole_rot = state.info["target"], state.info["hole_pos"], state.info["hole_rot"]
     twist = jnp.concatenate([hole_rot @ jnp.array([0.0001, -0.00005, -0.0002]),
@@ -267,9 +270,11 @@ def test_cartesian_action_of_twist_makes_the_step_of_the_asked_damping():
     step = lambda a: np.asarray(env.joint_step_of(a, q, hole_pos, hole_rot), np.float64)
     asked = step(env.action_of_twist(twist, q, hole_pos, hole_rot, damping=1e-4))
     np.testing.assert_allclose(asked, dls(1e-4), rtol=1e-3, atol=1e-7)
-    own = step(env.action_of_twist(twist, q, hole_pos, hole_rot))  # default: the env's damping
-    np.testing.assert_allclose(own, dls(0.01), rtol=1e-3, atol=1e-7)
-    assert np.linalg.norm(own - asked) > 0.05 * np.linalg.norm(asked)  # the two differ
+    own = step(env.action_of_twist(twist, q, hole_pos, hole_rot))  # default: the env's own solve
+    if refinement == 0:
+        np.testing.assert_allclose(own, dls(0.01), rtol=1e-3, atol=1e-7)
+    # The two differ by more than the tolerance above (refinement 1: 0.6% of the step here).
+    assert np.linalg.norm(own - asked) > 0.003 * np.linalg.norm(asked), refinement
 
 
 def test_fine_lateral_step_near_the_hole_only():

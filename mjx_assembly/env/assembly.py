@@ -592,17 +592,16 @@ class AssemblyEnv:
         if c.action_space == "joint":
             return jnp.clip(_limited_joint_step(twist, target, damping, c.max_joint_step)
                             / c.max_joint_step, -1.0, 1.0)
-        # With refinement passes the env's step is close to the undamped one, which the damped step
-        # this compensates for is not: there the action of the plain twist is the closer one.
-        if damping != c.cartesian_damping and c.cartesian_refinement == 0 and c.cartesian_newton == 0:
-            # The env solves a Cartesian action with its own damping d, which shortens the twist
-            # by sigma^2 / (sigma^2 + d) along each of the Jacobian's singular directions (at d
-            # 0.01, the reward-only presets', the expert's descent drifted into the wall: MJX
-            # collisions at 0 mm). The twist t + (d - damping) (J J^T + damping I)^-1 t is the one
-            # whose step under d equals the step of t under ``damping``.
-            jac = kinematics.tip_jacobian(target)
-            twist = twist + (c.cartesian_damping - damping) * jnp.linalg.solve(
-                jac @ jac.T + damping * jnp.eye(6, dtype=jac.dtype), twist)
+        # The env solves a Cartesian action with its own damping, which shortens the twist along
+        # the Jacobian's weak directions (at 0.01, the reward-only presets', the expert's descent
+        # drifted into the wall: MJX collisions at 0 mm); its refinement passes shorten it less,
+        # and the search's slow descent, which does not steer back to the axis in the bore, still
+        # drifted 0.4 mm into the wall over 70-90 mm of bore under one pass. So ask for the twist
+        # whose step under the env's solve is the step of ``twist`` at ``damping``. With the
+        # Newton correction the env aims at the pose the action names, and the plain twist is it.
+        if damping != c.cartesian_damping and c.cartesian_newton == 0:
+            twist = _twist_for_damping(twist, kinematics.tip_jacobian(target), c.cartesian_damping,
+                                       c.cartesian_refinement, damping)
         action = (jnp.concatenate([hole_rot.T @ twist[:3], hole_rot.T @ twist[3:]])
                   / self.twist_per_action(target, hole_pos, hole_rot))
         # Shrink the whole twist into the box rather than clipping each axis, so it keeps pointing
@@ -752,6 +751,22 @@ def _limited_joint_step(twist: jax.Array, qpos: jax.Array, damping: float, max_j
             error = jnp.concatenate([goal_pos - pos, kinematics.rotation_error_vector(rot, goal_rot)])
             dq = dq + solve(error, qpos + dq)
     return dq * jnp.minimum(1.0, max_joint_step / (jnp.max(jnp.abs(dq)) + 1e-12))
+
+
+def _twist_for_damping(twist: jax.Array, jac: jax.Array, env_damping: float, refinement: int,
+                       damping: float) -> jax.Array:
+    """The twist whose joint step under the env's solve (``env_damping`` with ``refinement``
+    passes) is the damped-least-squares step of ``twist`` at ``damping``.
+
+    Along a singular direction of the Jacobian (value σ; r = env_damping / (σ² + env_damping))
+    the env's step is (1 - r^(k+1)) / σ of the twist there, the asked one σ / (σ² + damping);
+    their ratio, (σ² + env_damping) / ((σ² + damping) Σ_{j<=k} r^j), has no 1/σ, so the arm's
+    singular start pose needs no special case."""
+    u, s, _ = jnp.linalg.svd(jac)
+    s2 = s * s
+    r = env_damping / (s2 + env_damping)
+    series = sum(r ** j for j in range(refinement + 1))
+    return u @ ((s2 + env_damping) / ((s2 + damping) * series) * (u.T @ twist))
 
 
 @functools.lru_cache(maxsize=None)
