@@ -598,7 +598,8 @@ class AssemblyEnv:
         # and the search's slow descent, which does not steer back to the axis in the bore, still
         # drifted 0.4 mm into the wall over 70-90 mm of bore under one pass. So ask for the twist
         # whose step under the env's solve is the step of ``twist`` at ``damping``. With the
-        # Newton correction the env aims at the pose the action names, and the plain twist is it.
+        # Newton correction the env aims at the pose the action names (within 0.0003 mm with one
+        # refinement pass), and the plain twist is that.
         if damping != c.cartesian_damping and c.cartesian_newton == 0:
             twist = _twist_for_damping(twist, kinematics.tip_jacobian(target), c.cartesian_damping,
                                        c.cartesian_refinement, damping)
@@ -741,9 +742,9 @@ def _limited_joint_step(twist: jax.Array, qpos: jax.Array, damping: float, max_j
 
     dq = solve(twist, qpos)
     if newton:
-        # The linear step leaves the curvature of the arm's motion (a 10 mm descent ends ~0.04 mm
-        # off its line even with the undamped inverse); measured against the goal pose it shrinks
-        # with the square of the step.
+        # The linear step leaves the curvature of the arm's motion (a 10 mm descent ends ~0.05 mm
+        # off its line even with two refinement passes, close to the undamped inverse); measured
+        # against the goal pose it shrinks with the square of the step.
         pos0, rot0 = kinematics.tip_pose(qpos)
         goal_pos, goal_rot = pos0 + twist[:3], kinematics.rotation_vector_matrix(twist[3:]) @ rot0
         for _ in range(newton):

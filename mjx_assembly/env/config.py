@@ -88,14 +88,17 @@ class EnvConfig:
     0.3 mm sideways, most of the 0.4 mm gap, that the actor must cancel each step; with one pass
     0.01-0.02 mm (benchmarks/LEVERS_CPU.md, session 32). At gpu_rl's randomized hole poses one
     descent step drifts 0.17 mm (median of 64; p90 0.46) plain and 0.037 mm (p90 0.06) with one
-    pass: what is left is the arm's curvature, which ``cartesian_newton`` removes
+    pass; with two 0.05 mm, the arm's curvature, which ``cartesian_newton`` removes
     (benchmarks/RESULTS.md, session 42)."""
 
     cartesian_newton: int = 0
     """'cartesian' only: passes of correction on the forward kinematics after the linear step:
     each measures where the joint step puts the tip against the pose the action names and solves
     the Jacobian again for the difference, as a controller interpolating in Cartesian space would.
-    0 (default): the linear step alone, whose 10 mm descent bends 0.04-0.09 mm off its line."""
+    The correction is solved as the step is (``cartesian_damping``, ``cartesian_refinement``): at
+    gpu_rl's poses one pass leaves a 10 mm descent 0.015 mm off its line (median; p90 0.07) on the
+    damped solve, 0.0003 mm (p90 0.0005) with one refinement pass. 0 (default): the linear step
+    alone (0.037 mm with one refinement pass)."""
 
     fine_lateral_step: float = 0.0
     """'cartesian' only: lateral tip translation per step at action ±1 near the hole, m; 0 keeps
