@@ -2,7 +2,8 @@
 
 The eval's tables say how trials end; this says what the shaft did on the way: every N-th step's
 height above the physical hole's entrance plane, distance from its axis, orientation error, the
-F/T rates and the step's reward with its shaping part. The env is the evaluation's
+F/T rates, the step's reward with its shaping part, and how far the tip the servos are told
+(the servo targets' forward kinematics) lies from the tip the encoders read. The env is the evaluation's
 (``eval_env_config``: the run's training env at an experiment's test conditions), with the physical
 hole ``--pose-error-mm`` / ``--pose-error-deg`` off the observed one and ``--env`` fields on top
 (``--env ft_noise_force=1.0`` puts back the F/T noise a run trained with), as ``eval.py``'s flags.
@@ -51,6 +52,12 @@ def main() -> None:
     keys = jax.random.split(jax.random.PRNGKey(0), args.trials)
     rec, trace = rollout(env, run.policy(), keys, args.steps, record=True)
     tip_pos, _ = jax.vmap(jax.vmap(kinematics.tip_pose))(env.joint_angles_of(jnp.asarray(trace["qpos"])))
+    target_pos, _ = jax.vmap(jax.vmap(kinematics.tip_pose))(jnp.asarray(trace["target"]))
+    # Where the servos are told to put the tip against where the encoders put it: the tracking
+    # error (with admittance, the compliance offset too), sideways and along the world vertical,
+    # which is the hole axis of experiment 1 up to the pose error.
+    gap = np.asarray(target_pos) - np.asarray(tip_pos)
+    gap_side, gap_up = np.linalg.norm(gap[..., :2], axis=-1), gap[..., 2]
     hole = np.stack([rec["hole_x"], rec["hole_y"], rec["hole_z"]], axis=-1)
     # Height along the world vertical: the physical hole is tilted by at most the pose error.
     height = np.asarray(tip_pos)[..., 2] - hole[:, None, 2]
@@ -62,7 +69,8 @@ def main() -> None:
         for t in sorted(set(range(args.from_step, n, args.every)) | {n - 1}):
             print(f"  step {t:4d}: height {height[i, t] * 1e3:8.2f} mm, lateral "
                   f"{trace['lateral_error'][i, t] * 1e3:8.3f} mm, orientation "
-                  f"{np.degrees(trace['orientation_error'][i, t]):7.2f}°, rates "
+                  f"{np.degrees(trace['orientation_error'][i, t]):7.2f}°, servo target off by "
+                  f"{gap_side[i, t] * 1e3:6.3f} mm sideways {gap_up[i, t] * 1e3:7.2f} mm up, rates "
                   f"{trace['force_rate'][i, t]:6.2f} N/s {trace['torque_rate'][i, t]:6.3f} N·m/s, "
                   f"reward {trace['reward'][i, t]:7.3f} (shaping {trace['reward/shaping'][i, t]:7.3f})")
 

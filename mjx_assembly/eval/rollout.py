@@ -166,6 +166,9 @@ def make_rollout(env, policy: Policy, chunk_steps: int, record: bool = False):
             trace = {
                 "live": live,
                 "qpos": qpos,
+                # The servo targets of the same step: the encoders' pose against them is the
+                # servos' tracking error (and, in admittance, the compliance offset).
+                "target": jnp.where(done, state.info["target"], nxt.info["target"]),
                 "mocap_pos": state.data.mocap_pos,
                 "mocap_quat": state.data.mocap_quat,
                 "reward": nxt.reward,
