@@ -273,8 +273,10 @@ def test_cartesian_action_of_twist_makes_the_step_of_the_asked_damping(refinemen
     own = step(env.action_of_twist(twist, q, hole_pos, hole_rot))  # default: the env's own solve
     if refinement == 0:
         np.testing.assert_allclose(own, dls(0.01), rtol=1e-3, atol=1e-7)
-    # The two differ by more than the tolerance above (refinement 1: 0.6% of the step here).
-    assert np.linalg.norm(own - asked) > 0.003 * np.linalg.norm(asked), refinement
+    # The two differ by more than the tolerance above: by over 5% without refinement, by 0.6% of
+    # the step here with one pass.
+    differ = 0.05 if refinement == 0 else 0.003
+    assert np.linalg.norm(own - asked) > differ * np.linalg.norm(asked), refinement
 
 
 def test_fine_lateral_step_near_the_hole_only():
