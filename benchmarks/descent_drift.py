@@ -26,10 +26,6 @@ from mjx_assembly.env.assembly import make_env
 from mjx_assembly.env.config import EnvConfig
 from mjx_assembly.train.config import TrainConfig
 
-ALIGNED_20MM = (0.0, 0.30343, -0.27476, 0.0, 1.54214, 1.570796)
-"""Joint angles with the tip aligned 20 mm above the default hole: the IK seed."""
-
-
 STEPS: dict[str, tuple[int, int]] = {
     "damped": (0, 0),
     "refinement 1": (1, 0),
@@ -50,11 +46,13 @@ def descent_drift(base: EnvConfig, num_poses: int, depth: float, seed: int = 0,
     env0 = make_env(base)
     keys = jax.random.split(jax.random.PRNGKey(seed), num_poses)
     down = jnp.zeros(6).at[2].set(-1.0)
+    # The seed the env solves its own curriculum starts from: aligned above the nominal hole.
+    seed_qpos = jnp.asarray(env0._nominal_aligned_qpos())
     out: dict[str, list[float]] = {"unit": []}
     for pos, quat in (env0.sample_hole(k) for k in keys):
         rot = kinematics.quaternion_to_rotation(quat)
         q, _, _ = kinematics.inverse_kinematics(pos - depth * rot[:, 2], rot,
-                                                jnp.asarray(ALIGNED_20MM), iterations=60)
+                                                seed_qpos, iterations=60)
         tip0 = kinematics.tip_pose(q)[0]
         out["unit"].append(float(env0.twist_per_action(q, pos, rot)[0]))
         for name, env in envs.items():
